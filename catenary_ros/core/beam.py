@@ -1,0 +1,72 @@
+"""Hermite-cubic Euler-Bernoulli beam element under axial tension (the seed's
+eqs. 3-20): consistent mass, bending and tension (geometric) stiffness, and the
+shape functions that carry a point load to the nodes (eqs. 26-27).
+
+Element DOFs: (w_i, theta_i, w_j, theta_j).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def mass_matrix(mass_per_length: float, length: float) -> np.ndarray:
+    l = length
+    return mass_per_length * l / 420.0 * np.array([
+        [156.0, 22.0 * l, 54.0, -13.0 * l],
+        [22.0 * l, 4.0 * l * l, 13.0 * l, -3.0 * l * l],
+        [54.0, 13.0 * l, 156.0, -22.0 * l],
+        [-13.0 * l, -3.0 * l * l, -22.0 * l, 4.0 * l * l],
+    ])
+
+
+def bending_stiffness(ei: float, length: float) -> np.ndarray:
+    l = length
+    return ei / l ** 3 * np.array([
+        [12.0, 6.0 * l, -12.0, 6.0 * l],
+        [6.0 * l, 4.0 * l * l, -6.0 * l, 2.0 * l * l],
+        [-12.0, -6.0 * l, 12.0, -6.0 * l],
+        [6.0 * l, 2.0 * l * l, -6.0 * l, 4.0 * l * l],
+    ])
+
+
+def tension_stiffness(tension: float, length: float) -> np.ndarray:
+    l = length
+    return tension / (30.0 * l) * np.array([
+        [36.0, 3.0 * l, -36.0, 3.0 * l],
+        [3.0 * l, 4.0 * l * l, -3.0 * l, -l * l],
+        [-36.0, -3.0 * l, 36.0, -3.0 * l],
+        [3.0 * l, -l * l, -3.0 * l, 4.0 * l * l],
+    ])
+
+
+def uniform_load(q: float, length: float) -> np.ndarray:
+    """Consistent nodal loads of a uniform line load q [N/m]."""
+    l = length
+    return q * l * np.array([0.5, l / 12.0, 0.5, -l / 12.0])
+
+
+def shape_functions(xi, length: float) -> np.ndarray:
+    """Hermite shape functions at local coordinate xi in [0, 1]; the transverse
+    displacement at xi is N . (w_i, theta_i, w_j, theta_j)."""
+    xi = np.asarray(xi, dtype=float)
+    x2, x3 = xi * xi, xi * xi * xi
+    return np.stack([1.0 - 3.0 * x2 + 2.0 * x3,
+                     length * (xi - 2.0 * x2 + x3),
+                     3.0 * x2 - 2.0 * x3,
+                     length * (x3 - x2)], axis=-1)
+
+
+def tensioned_beam_wave_speed(tension: float, ei: float, mass_per_length: float, omega) -> np.ndarray:
+    """Phase speed of a tensioned beam (the seed's eq. 2); ei = 0 gives sqrt(T/m)."""
+    omega = np.asarray(omega, dtype=float)
+    a = tension / (2.0 * mass_per_length)
+    return np.sqrt(a + np.sqrt(a * a + ei / mass_per_length * omega ** 2))
+
+
+def tensioned_beam_wave_number(tension: float, ei: float, mass_per_length: float, omega) -> np.ndarray:
+    """Wave number of a tensioned beam (the seed's eq. 1)."""
+    omega = np.asarray(omega, dtype=float)
+    if ei == 0.0:
+        return omega * np.sqrt(mass_per_length / tension)
+    a = tension / (2.0 * ei)
+    return np.sqrt(-a + np.sqrt(a * a + mass_per_length / ei * omega ** 2))

@@ -1,0 +1,513 @@
+"""Model configuration: YAML in, typed and validated objects out.
+
+Every problem is reported once, before anything runs, as a ``ConfigError``
+whose message names the file and the dotted key ("seed.yaml: line.n_spans:
+must be an integer >= 1").
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import yaml
+
+KMH = 1.0 / 3.6  # m/s per km/h
+#: EN 50119 rule: operating speed at most 70 % of the contact wire's wave speed.
+WAVE_SPEED_WARNING_RATIO = 0.7
+
+
+class ConfigError(ValueError):
+    """A model configuration that cannot be used; the message names file and key."""
+
+
+# --------------------------------------------------------------------------
+# Typed configuration objects
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class WireConfig:
+    mass_per_length_kg_m: float
+    tension_n: float
+    bending_stiffness_n_m2: float
+
+    @property
+    def wave_speed_mps(self) -> float:
+        return math.sqrt(self.tension_n / self.mass_per_length_kg_m)
+
+
+@dataclass(frozen=True)
+class LineConfig:
+    n_spans: int
+    span_length_m: float
+    encumbrance_m: float
+    contact_wire_height_m: float
+    presag_m: float
+    dropper_positions_m: tuple[float, ...]
+    end_condition: str
+
+    @property
+    def length_m(self) -> float:
+        return self.n_spans * self.span_length_m
+
+    @property
+    def support_positions_m(self) -> tuple[float, ...]:
+        return tuple(i * self.span_length_m for i in range(self.n_spans + 1))
+
+    def design_sag_m(self, x_in_span: float) -> float:
+        """Designed contact-wire height below the supports' level (>= 0) at a
+        position inside a span: a parabola through the outermost droppers
+        with ``presag_m`` at its vertex, zero outside them."""
+        if self.presag_m == 0.0 or not self.dropper_positions_m:
+            return 0.0
+        a, b = self.dropper_positions_m[0], self.dropper_positions_m[-1]
+        if b <= a or x_in_span <= a or x_in_span >= b:
+            return 0.0
+        return 4.0 * self.presag_m * (x_in_span - a) * (b - x_in_span) / (b - a) ** 2
+
+
+@dataclass(frozen=True)
+class DropperConfig:
+    axial_stiffness_ea_n: float
+    mass_per_length_kg_m: float
+    clamp_mass_messenger_kg: float
+    clamp_mass_contact_kg: float
+    slack_in_compression: bool
+
+
+@dataclass(frozen=True)
+class SpringMassConfig:
+    stiffness_n_m: float
+    mass_kg: float
+
+
+@dataclass(frozen=True)
+class DampingConfig:
+    rayleigh_alpha_1_s: float
+    rayleigh_beta_s: float
+
+
+@dataclass(frozen=True)
+class AeroConfig:
+    """Aerodynamic uplift c0 + c1 v + c2 v^2 [N], v in m/s."""
+    constant_n: float = 0.0
+    linear_n_s_m: float = 0.0
+    quadratic_n_s2_m2: float = 0.0
+
+    def force_n(self, speed_mps: float) -> float:
+        return self.constant_n + self.linear_n_s_m * speed_mps + self.quadratic_n_s2_m2 * speed_mps ** 2
+
+
+@dataclass(frozen=True)
+class MassConfig:
+    """One lumped mass of a pantograph chain, with the spring and damper that
+    connect it to the mass below (the first mass: to the car roof)."""
+    name: str
+    mass_kg: float
+    stiffness_n_m: float
+    damping_ns_m: float
+    static_force_n: float
+    aero: AeroConfig
+
+
+@dataclass(frozen=True)
+class PantographConfig:
+    name: str
+    offset_m: float
+    masses: tuple[MassConfig, ...]  # bottom (frame) -> top (panhead)
+
+    @property
+    def mass_names(self) -> tuple[str, ...]:
+        return tuple(m.name for m in self.masses)
+
+
+@dataclass(frozen=True)
+class IntegratorConfig:
+    scheme: str  # newmark | hht | generalized_alpha
+    alpha: float  # HHT alpha in [0, 1/3]
+    rho_infinity: float  # generalized-alpha spectral radius at infinity
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    speed_kmh: float
+    time_step_s: float
+    element_length_m: float
+    start_position_m: float
+    integrator: IntegratorConfig
+
+
+@dataclass(frozen=True)
+class AnalysisConfig:
+    window_spans: tuple[int, int]  # first and last analysed span, 1-based, inclusive
+    filter_cutoff_hz: float
+    stiffness_probe_force_n: float
+    span_length_m: float
+
+    @property
+    def window_m(self) -> tuple[float, float]:
+        first, last = self.window_spans
+        return ((first - 1) * self.span_length_m, last * self.span_length_m)
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    name: str
+    description: str
+    line: LineConfig
+    contact_wire: WireConfig
+    messenger_wire: WireConfig
+    droppers: DropperConfig
+    messenger_support: SpringMassConfig
+    steady_arm: SpringMassConfig
+    damping: DampingConfig
+    contact_stiffness_n_m: float
+    pantographs: tuple[PantographConfig, ...]
+    simulation: SimulationConfig
+    analysis: AnalysisConfig
+    source_path: Path | None = None
+    source_text: str = ""
+    warnings: tuple[str, ...] = field(default=())
+
+    @property
+    def wave_speed_mps(self) -> float:
+        return self.contact_wire.wave_speed_mps
+
+    def speed_problems(self, speed_kmh: float) -> tuple[str | None, str | None]:
+        """(error, warning) for a train speed; either may be None."""
+        if not (isinstance(speed_kmh, (int, float)) and math.isfinite(speed_kmh)) or speed_kmh <= 0:
+            return f"speed must be a finite number > 0 km/h, got {speed_kmh!r}", None
+        ratio = speed_kmh * KMH / self.wave_speed_mps
+        c_kmh = self.wave_speed_mps / KMH
+        if ratio >= 1.0:
+            return (f"speed {speed_kmh:g} km/h is at or above the contact wire's wave speed "
+                    f"{c_kmh:.1f} km/h (sqrt(T/m)): the model has no steady solution there"), None
+        if ratio > WAVE_SPEED_WARNING_RATIO:
+            return None, (f"speed {speed_kmh:g} km/h is {100 * ratio:.0f} % of the contact wire's wave "
+                          f"speed {c_kmh:.1f} km/h, above the 70 % of EN 50119")
+        return None, None
+
+    def validate_speed(self, speed_kmh: float) -> list[str]:
+        """Raise ValueError for an impossible speed; return warnings."""
+        error, warning = self.speed_problems(speed_kmh)
+        if error:
+            raise ValueError(error)
+        return [warning] if warning else []
+
+    def with_overrides(self, **simulation_fields: Any) -> "ModelConfig":
+        """A copy with some ``simulation`` fields replaced (speed_kmh, time_step_s, ...)."""
+        sim = dataclasses.replace(self.simulation, **simulation_fields)
+        return dataclasses.replace(self, simulation=sim)
+
+    def with_pantographs(self, pantographs: Sequence[PantographConfig]) -> "ModelConfig":
+        return dataclasses.replace(self, pantographs=tuple(pantographs))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain, YAML/JSON-serialisable form of the validated configuration."""
+        def convert(obj: Any) -> Any:
+            if dataclasses.is_dataclass(obj):
+                return {f.name: convert(getattr(obj, f.name)) for f in dataclasses.fields(obj)
+                        if f.name not in ("source_text", "warnings", "span_length_m")}
+            if isinstance(obj, (tuple, list)):
+                return [convert(v) for v in obj]
+            if isinstance(obj, Path):
+                return str(obj)
+            return obj
+        return convert(self)
+
+
+# --------------------------------------------------------------------------
+# Reading: a tiny schema walker that knows where it is in the file
+# --------------------------------------------------------------------------
+class _Section:
+    """A mapping being read; remembers its dotted path for error messages and
+    refuses keys nobody asked for."""
+
+    def __init__(self, data: Any, path: str, file: str):
+        self.path, self.file = path, file
+        if not isinstance(data, Mapping):
+            self.fail("", f"must be a mapping, got {type(data).__name__}")
+        self.data = dict(data)
+        self.used: set[str] = set()
+
+    def key(self, name: str) -> str:
+        return f"{self.path}.{name}" if self.path else name
+
+    def fail(self, name: str, message: str):
+        key = self.key(name) if name else (self.path or "<top level>")
+        raise ConfigError(f"{self.file}: {key}: {message}")
+
+    def has(self, name: str) -> bool:
+        return name in self.data
+
+    def raw(self, name: str, default: Any = ...) -> Any:
+        self.used.add(name)
+        if name not in self.data:
+            if default is ...:
+                self.fail(name, "missing required key")
+            return default
+        return self.data[name]
+
+    def number(self, name: str, default: Any = ..., *, min: float | None = None,
+               max: float | None = None, min_exclusive: bool = False) -> float:
+        value = self.raw(name, default)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            self.fail(name, f"must be a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            self.fail(name, f"must be finite, got {value!r}")
+        if min is not None and (value < min or (min_exclusive and value == min)):
+            self.fail(name, f"must be {'>' if min_exclusive else '>='} {min:g}, got {value:g}")
+        if max is not None and value > max:
+            self.fail(name, f"must be <= {max:g}, got {value:g}")
+        return value
+
+    def positive(self, name: str, default: Any = ...) -> float:
+        return self.number(name, default, min=0.0, min_exclusive=True)
+
+    def non_negative(self, name: str, default: Any = ...) -> float:
+        return self.number(name, default, min=0.0)
+
+    def integer(self, name: str, default: Any = ..., *, min: int | None = None) -> int:
+        value = self.raw(name, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            self.fail(name, f"must be an integer, got {value!r}")
+        if min is not None and value < min:
+            self.fail(name, f"must be an integer >= {min}, got {value}")
+        return value
+
+    def text(self, name: str, default: Any = ..., *, choices: Sequence[str] | None = None) -> str:
+        value = self.raw(name, default)
+        if not isinstance(value, str):
+            self.fail(name, f"must be a string, got {value!r}")
+        if choices is not None and value not in choices:
+            self.fail(name, f"must be one of {', '.join(choices)}; got {value!r}")
+        return value
+
+    def boolean(self, name: str, default: Any = ...) -> bool:
+        value = self.raw(name, default)
+        if not isinstance(value, bool):
+            self.fail(name, f"must be true or false, got {value!r}")
+        return value
+
+    def section(self, name: str, default: Any = ...) -> "_Section":
+        value = self.raw(name, default)
+        return _Section(value, self.key(name), self.file)
+
+    def items(self, name: str, default: Any = ...) -> list[Any]:
+        value = self.raw(name, default)
+        if not isinstance(value, list):
+            self.fail(name, f"must be a list, got {type(value).__name__}")
+        return value
+
+    def done(self) -> None:
+        unknown = sorted(set(self.data) - self.used)
+        if unknown:
+            self.fail(unknown[0], "unknown key (misspelt?)")
+
+
+def _read_wire(s: _Section) -> WireConfig:
+    wire = WireConfig(
+        mass_per_length_kg_m=s.positive("mass_per_length_kg_m"),
+        tension_n=s.positive("tension_n"),
+        bending_stiffness_n_m2=s.non_negative("bending_stiffness_n_m2"),
+    )
+    s.done()
+    return wire
+
+
+def _read_spring_mass(s: _Section) -> SpringMassConfig:
+    sm = SpringMassConfig(stiffness_n_m=s.positive("stiffness_n_m"), mass_kg=s.non_negative("mass_kg", 0.0))
+    s.done()
+    return sm
+
+
+def _read_aero(s: _Section) -> AeroConfig:
+    aero = AeroConfig(
+        constant_n=s.number("constant_n", 0.0),
+        linear_n_s_m=s.number("linear_n_s_m", 0.0),
+        quadratic_n_s2_m2=s.number("quadratic_n_s2_m2", 0.0),
+    )
+    s.done()
+    return aero
+
+
+def _read_masses(s: _Section, name: str) -> tuple[MassConfig, ...]:
+    raw = s.items(name)
+    if not raw:
+        s.fail(name, "needs at least one mass (bottom to top)")
+    masses = []
+    for i, item in enumerate(raw):
+        m = _Section(item, f"{s.key(name)}[{i}]", s.file)
+        aero = _read_aero(m.section("aero_uplift")) if m.has("aero_uplift") else AeroConfig()
+        masses.append(MassConfig(
+            name=m.text("name"),
+            mass_kg=m.positive("mass_kg"),
+            stiffness_n_m=m.non_negative("stiffness_n_m"),
+            damping_ns_m=m.non_negative("damping_ns_m", 0.0),
+            static_force_n=m.number("static_force_n", 0.0),
+            aero=aero,
+        ))
+        m.done()
+    names = [m.name for m in masses]
+    if len(set(names)) != len(names):
+        s.fail(name, f"mass names must be unique, got {names}")
+    for i, mass in enumerate(masses):
+        if mass.stiffness_n_m <= 0.0:
+            # The bottom spring holds the chain to the roof (a soft one, e.g. 0.1 N/m, models a
+            # constant-force lift); the others couple neighbouring masses.
+            s.fail(f"{name}[{i}].stiffness_n_m", "must be > 0")
+    return tuple(masses)
+
+
+def _read_pantographs(top: _Section) -> tuple[PantographConfig, ...]:
+    base = top.section("pantograph")
+    base_masses = _read_masses(base, "masses")
+    base.done()
+    if not top.has("train"):
+        return (PantographConfig(name="pantograph", offset_m=0.0, masses=base_masses),)
+    train = top.section("train")
+    items = train.items("pantographs")
+    train.done()
+    if not items:
+        train.fail("pantographs", "needs at least one pantograph")
+    result = []
+    for i, item in enumerate(items):
+        p = _Section(item, f"{train.key('pantographs')}[{i}]", top.file)
+        name = p.text("name")
+        if not name.replace("_", "").isalnum() or not name[0].isalpha():
+            p.fail("name", f"must be a ROS-name-safe identifier (letters, digits, _), got {name!r}")
+        masses = _read_masses(p, "masses") if p.has("masses") else base_masses
+        result.append(PantographConfig(name=name, offset_m=p.non_negative("offset_m"), masses=masses))
+        p.done()
+    names = [p.name for p in result]
+    if len(set(names)) != len(names):
+        train.fail("pantographs", f"names must be unique, got {names}")
+    if min(p.offset_m for p in result) != 0.0:
+        train.fail("pantographs", "offsets are measured from the leading pantograph: one must have offset_m 0")
+    return tuple(result)
+
+
+def parse_model_config(data: Any, file: str = "<config>", text: str = "") -> ModelConfig:
+    top = _Section(data, "", file)
+    name = top.text("name")
+    description = top.text("description", "")
+
+    ls = top.section("line")
+    line = LineConfig(
+        n_spans=ls.integer("n_spans", min=1),
+        span_length_m=ls.positive("span_length_m"),
+        encumbrance_m=ls.positive("encumbrance_m"),
+        contact_wire_height_m=ls.positive("contact_wire_height_m", 5.08),
+        presag_m=ls.non_negative("presag_m", 0.0),
+        dropper_positions_m=tuple(float(x) if isinstance(x, (int, float)) and not isinstance(x, bool)
+                                  else ls.fail("dropper_positions_m", f"must be numbers, got {x!r}")
+                                  for x in ls.items("dropper_positions_m")),
+        end_condition=ls.text("end_condition", "pinned", choices=("pinned", "clamped")),
+    )
+    drops = line.dropper_positions_m
+    for i, x in enumerate(drops):
+        if not (0.0 < x < line.span_length_m):
+            ls.fail(f"dropper_positions_m[{i}]",
+                    f"{x:g} m is outside its span (0, {line.span_length_m:g}) m")
+    if any(b <= a for a, b in zip(drops, drops[1:])):
+        ls.fail("dropper_positions_m", "must be strictly increasing")
+    if line.presag_m >= line.encumbrance_m:
+        ls.fail("presag_m", f"{line.presag_m:g} m must be smaller than the encumbrance {line.encumbrance_m:g} m")
+    ls.done()
+
+    contact_wire = _read_wire(top.section("contact_wire"))
+    messenger = _read_wire(top.section("messenger_wire"))
+
+    ds = top.section("droppers")
+    droppers = DropperConfig(
+        axial_stiffness_ea_n=ds.positive("axial_stiffness_ea_n"),
+        mass_per_length_kg_m=ds.non_negative("mass_per_length_kg_m", 0.0),
+        clamp_mass_messenger_kg=ds.non_negative("clamp_mass_messenger_kg", 0.0),
+        clamp_mass_contact_kg=ds.non_negative("clamp_mass_contact_kg", 0.0),
+        slack_in_compression=ds.boolean("slack_in_compression", True),
+    )
+    ds.done()
+
+    messenger_support = _read_spring_mass(top.section("messenger_support"))
+    steady_arm = _read_spring_mass(top.section("steady_arm"))
+
+    dms = top.section("damping", {})
+    damping = DampingConfig(rayleigh_alpha_1_s=dms.non_negative("rayleigh_alpha_1_s", 0.0),
+                            rayleigh_beta_s=dms.non_negative("rayleigh_beta_s", 0.0))
+    dms.done()
+
+    cs = top.section("contact", {})
+    contact_stiffness = cs.positive("stiffness_n_m", 50000.0)
+    cs.done()
+
+    pantographs = _read_pantographs(top)
+
+    ss = top.section("simulation")
+    ints = ss.section("integrator", {})
+    integrator = IntegratorConfig(
+        scheme=ints.text("scheme", "newmark", choices=("newmark", "hht", "generalized_alpha")),
+        alpha=ints.number("alpha", 0.05, min=0.0, max=1.0 / 3.0),
+        rho_infinity=ints.number("rho_infinity", 0.8, min=0.0, max=1.0),
+    )
+    ints.done()
+    simulation = SimulationConfig(
+        speed_kmh=ss.positive("speed_kmh"),
+        time_step_s=ss.number("time_step_s", min=1e-6, max=0.1),
+        element_length_m=ss.number("element_length_m", min=0.01, max=line.span_length_m),
+        start_position_m=ss.non_negative("start_position_m", 0.0),
+        integrator=integrator,
+    )
+    if simulation.start_position_m >= line.length_m:
+        ss.fail("start_position_m", f"must be inside the line (< {line.length_m:g} m)")
+    ss.done()
+
+    ans = top.section("analysis", {})
+    window = ans.raw("window_spans", None)
+    if window is None:
+        mid = line.n_spans // 2
+        window = [mid, mid + 1] if line.n_spans >= 2 else [1, 1]
+    if (not isinstance(window, list) or len(window) != 2
+            or not all(isinstance(w, int) and not isinstance(w, bool) for w in window)):
+        ans.fail("window_spans", f"must be [first_span, last_span] (1-based integers), got {window!r}")
+    if not (1 <= window[0] <= window[1] <= line.n_spans):
+        ans.fail("window_spans", f"spans {window} are not within 1..{line.n_spans} in order")
+    analysis = AnalysisConfig(
+        window_spans=(window[0], window[1]),
+        filter_cutoff_hz=ans.positive("filter_cutoff_hz", 20.0),
+        stiffness_probe_force_n=ans.positive("stiffness_probe_force_n", 100.0),
+        span_length_m=line.span_length_m,
+    )
+    ans.done()
+    top.done()
+
+    if 0.5 / simulation.time_step_s <= analysis.filter_cutoff_hz:
+        ss.fail("time_step_s", f"{simulation.time_step_s:g} s is too coarse for a "
+                f"{analysis.filter_cutoff_hz:g} Hz filter (Nyquist)")
+
+    cfg = ModelConfig(
+        name=name, description=description, line=line, contact_wire=contact_wire,
+        messenger_wire=messenger, droppers=droppers, messenger_support=messenger_support,
+        steady_arm=steady_arm, damping=damping, contact_stiffness_n_m=contact_stiffness,
+        pantographs=pantographs, simulation=simulation, analysis=analysis,
+        source_path=Path(file) if file and not file.startswith("<") else None, source_text=text,
+    )
+    error, warning = cfg.speed_problems(simulation.speed_kmh)
+    if error:
+        raise ConfigError(f"{file}: simulation.speed_kmh: {error}")
+    return dataclasses.replace(cfg, warnings=(warning,) if warning else ())
+
+
+def load_model_config(path: str | Path) -> ModelConfig:
+    """Read and validate a model YAML file."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the file: {exc.strerror or exc}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    return parse_model_config(data, str(path), text)

@@ -1,0 +1,740 @@
+"""The coupled catenary-pantograph time stepper.
+
+One step (all of it consistent at t_{n+1}, no force from the previous step):
+
+1. Predict the catenary and the pantographs with only the known loads: one
+   banded triangular solve with the constant, pre-factored effective matrix
+   A = (1-am) c0 M + (1-af) (c1 C + K).
+2. The unknown contact forces P_k and the corrections s_j of slack droppers
+   act through A^-1 N_k^T and A^-1 d_j. Those responses are local: A is
+   dominated by M / (beta dt^2), so its inverse decays by orders of magnitude
+   per node, and a solve on a window of a few metres around the load equals
+   the full solve to round-off (the window radius is measured at start-up).
+   They are solved once when a contact point enters an element (and once per
+   dropper at start-up), not every step.
+3. The contact (penalty, unilateral) and dropper (tension-only) conditions
+   then reduce to a small dense system in (P, s); an active-set loop picks who
+   is in contact and which droppers are slack (usually one pass).
+4. Superpose, advance.
+
+Fast path (Newmark average acceleration, the default): the scheme is run in
+its equivalent three-level form
+    A u[n+1] = F[n+1] + 2 F[n] + F[n-1] + b1 M u[n] + b2 A u[n] + b3 M u[n-1] + b4 A u[n-1]
+(with Rayleigh damping every matrix is a combination of M and A), and A u[n]
+is known from the previous solve, so a step costs one solve and one banded
+product with M. HHT-alpha and generalized-alpha use the one-step form (two
+products per step).
+
+Positions: ``mesh x`` is the coordinate on the finite-element line; the
+odometer ``position_m`` reported to users also counts the spans recycled in
+continuous mode.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg.blas import daxpy
+
+from .banded import BandedSPD
+from .catenary import CW, DOFS_PER_NODE, MW, CatenaryModel
+from .config import KMH, ModelConfig
+from .integrator import Integrator
+from .pantograph import PantographSystem
+from .statistics import ContactStatistics, contact_statistics
+
+#: relative size below which a local response is taken as zero
+LOCAL_RESPONSE_TOLERANCE = 1e-15
+MAX_ACTIVE_SET_PASSES = 30
+#: Static deflection [m] of a tiny constant background load kept on the wires.
+#: Implicit solves spread exponentially decaying tails ahead of every
+#: disturbance; on an undisturbed (all-zero) line those tails reach the
+#: subnormal float range, where the CPU is ~100x slower. A physically
+#: negligible equilibrium offset keeps every value far above that range.
+BACKGROUND_DEFLECTION_M = 1e-20
+
+
+@dataclass(frozen=True)
+class PantographSample:
+    name: str
+    position_m: float
+    contact_force_n: float
+    in_contact: bool
+    on_line: bool
+    uplift_m: float
+    positions_m: np.ndarray
+    velocities_mps: np.ndarray
+    actuator_force_n: float
+    nearest_support_x_m: float
+    nearest_support_uplift_m: float
+
+
+@dataclass(frozen=True)
+class StepResult:
+    time_s: float
+    step_index: int
+    pantographs: tuple[PantographSample, ...]
+
+
+@dataclass(frozen=True)
+class WireProfile:
+    x_m: np.ndarray
+    messenger_z_m: np.ndarray
+    contact_z_m: np.ndarray
+    dropper_x_m: np.ndarray
+    dropper_top_z_m: np.ndarray
+    dropper_bottom_z_m: np.ndarray
+
+
+class _LocalResponse:
+    """A^-1 applied to a load, stored on a window of free DOFs."""
+    __slots__ = ("start", "values")
+
+    def __init__(self, start: int, values: np.ndarray):
+        self.start, self.values = start, values
+
+    def at(self, dofs: np.ndarray) -> np.ndarray:
+        """Values at free DOF indices (0 outside the window)."""
+        idx = dofs - self.start
+        ok = (idx >= 0) & (idx < self.values.shape[0])
+        out = np.zeros(dofs.shape + self.values.shape[1:])
+        out[ok] = self.values[idx[ok]]
+        return out
+
+    def add_to(self, vec: np.ndarray, scale: float) -> None:
+        vec[self.start:self.start + self.values.shape[0]] += scale * self.values
+
+
+class _Element:
+    """What the contact needs of one contact-wire element, computed once."""
+    __slots__ = ("index", "x0", "length", "dofs", "valid", "static", "response")
+
+    def __init__(self, index, x0, length, dofs, static, response):
+        self.index, self.x0, self.length = index, x0, length
+        self.valid = dofs >= 0
+        self.dofs = dofs[self.valid]
+        self.static = static[self.valid]
+        self.response = response  # _LocalResponse with one column per valid DOF
+
+    def shape(self, x: float) -> np.ndarray:
+        xi = min(max((x - self.x0) / self.length, 0.0), 1.0)
+        x2 = xi * xi
+        x3 = x2 * xi
+        l = self.length
+        n = np.array((1.0 - 3.0 * x2 + 2.0 * x3, l * (xi - 2.0 * x2 + x3), 3.0 * x2 - 2.0 * x3, l * (x3 - x2)))
+        return n[self.valid]
+
+
+class _Contact:
+    """One pantograph's contact point in the current step."""
+    __slots__ = ("on_line", "element", "n", "static_height", "response")
+
+    def __init__(self, on_line, element=None, n=None, static_height=0.0, response=None):
+        self.on_line, self.element, self.n = on_line, element, n
+        self.static_height, self.response = static_height, response
+
+    def wire(self, u: np.ndarray) -> float:
+        return float(self.n @ u[self.element.dofs]) if self.on_line else 0.0
+
+
+class _History:
+    """Per-step samples of every pantograph in preallocated arrays (a ring
+    buffer in continuous mode, so long runs do not grow)."""
+    FIELDS = ("time", "x", "force", "uplift", "in_contact", "support_x", "support_uplift")
+
+    def __init__(self, n_pantographs: int, capacity: int, ring: bool):
+        self.capacity, self.ring, self.count = capacity, ring, 0
+        self.data = np.zeros((len(self.FIELDS), n_pantographs, capacity))
+
+    def append(self, row: np.ndarray) -> None:
+        if self.count >= self.capacity and not self.ring:
+            grown = np.zeros(self.data.shape[:2] + (2 * self.capacity,))
+            grown[:, :, :self.capacity] = self.data
+            self.data, self.capacity = grown, 2 * self.capacity
+        self.data[:, :, self.count % self.capacity] = row
+        self.count += 1
+
+    def arrays(self, k: int) -> dict[str, np.ndarray]:
+        n = min(self.count, self.capacity)
+        if self.ring and self.count > self.capacity:
+            order = np.roll(np.arange(self.capacity), -(self.count % self.capacity))
+        else:
+            order = np.arange(n)
+        return {name: self.data[i, k, order] for i, name in enumerate(self.FIELDS)}
+
+
+class Simulation:
+    """Coupled catenary + pantograph(s) + contact, stepped in time.
+
+    ``end``: 'line' (single pass ends when the leading pantograph reaches the
+    end of the line) or 'window' (when the last one has passed the analysed
+    spans). ``prescribed_force_n``: replace the pantographs by a constant
+    moving force (the moving-load analysis).
+    """
+
+    def __init__(self, cfg: ModelConfig, speed_kmh: float | None = None, time_step_s: float | None = None,
+                 continuous: bool = False, end: str = "line", element_length_m: float | None = None,
+                 prescribed_force_n: float | None = None, history_capacity: int | None = None,
+                 fast: bool = True):
+        if end not in ("line", "window"):
+            raise ValueError("end must be 'line' or 'window'")
+        self.cfg = cfg
+        self.continuous = continuous
+        self.end = end
+        self.prescribed_force_n = prescribed_force_n
+        self.dt = float(time_step_s or cfg.simulation.time_step_s)
+        self.model = CatenaryModel(cfg, element_length_m)
+        m = self.model
+        self.integrator = Integrator.from_config(cfg.simulation.integrator, self.dt)
+        it = self.integrator
+        self.fast = fast and it.alpha_m == 0.0 and it.alpha_f == 0.0 and it.beta == 0.25 and it.gamma == 0.5
+        alpha_r, beta_r = cfg.damping.rayleigh_alpha_1_s, cfg.damping.rayleigh_beta_s
+        self._rayleigh = (alpha_r, beta_r)
+        effective = it.effective(m.M, alpha_r * m.M + beta_r * m.K, m.K)
+        self._effective = BandedSPD(effective)
+        self._A = effective.todia()
+        self._M = m.M.todia()
+        self._K = m.K.todia()
+        # three-level coefficients (fast path): A = p M + q K
+        p_, q_ = it.mass_factor + it.damping_factor * alpha_r, 1.0 + it.damping_factor * beta_r
+        c0, c1 = it.c0, it.c1
+        self._b = (2.0 * c0 + 2.0 * p_ / q_, -2.0 / q_,
+                   -(c0 - c1 * alpha_r - (1.0 - c1 * beta_r) * p_ / q_), -(1.0 - c1 * beta_r) / q_)
+
+        self.pantograph_names = tuple(p.name for p in cfg.pantographs)
+        self.mass_names = tuple(p.mass_names for p in cfg.pantographs)
+        self._offsets = np.array([p.offset_m for p in cfg.pantographs])
+        if continuous and self._offsets.max() > 0.4 * cfg.line.length_m:
+            raise ValueError(f"continuous mode needs the whole train on the line: pantograph spacing "
+                             f"{self._offsets.max():g} m is more than 40 % of the {cfg.line.length_m:g} m line")
+        self.panto = PantographSystem(cfg.pantographs)
+        self._build_pantograph_map()
+
+        self._window_nodes = self._measure_window_radius()
+        self._node_first_free = np.searchsorted(np.flatnonzero(m.free_mask), DOFS_PER_NODE * np.arange(m.n_nodes))
+        self._elements: dict[int, _Element] = {}
+        self._md, self._cd = m.dropper_messenger_dof, m.dropper_contact_dof
+        self._dropper_response = [self._local_response(np.array([a, b]), np.array([1.0, -1.0]))
+                                  for a, b in zip(self._md, self._cd)]
+        self._dropper_k = m.static.dropper_stiffness_n_m
+        self._dropper_t0 = m.static.dropper_tension_n
+        self._slack_enabled = cfg.droppers.slack_in_compression
+        self._dropper_kk = self._dropper_k * (1.0 + beta_r * it.c1)
+
+        self.window_m = cfg.analysis.window_m
+        if history_capacity is None:
+            slowest = 50.0 * KMH
+            history_capacity = (int(120.0 / self.dt) if continuous
+                                else int((cfg.line.length_m + self._offsets.max()) / slowest / self.dt) + 16)
+        self._history_capacity = history_capacity
+        self.set_speed(cfg.simulation.speed_kmh if speed_kmh is None else speed_kmh)
+        self.reset()
+
+    # ------------------------------------------------------------------ setup
+    def _build_pantograph_map(self) -> None:
+        """The pantographs' Newmark step as a linear map on s = (y, y', y''):
+        s[n+1] = Phi s[n] + B1 f[n+1] + B0 f[n]."""
+        p, it = self.panto, self.integrator
+        n = p.n
+        a_inv = np.linalg.inv(it.effective(p.M, p.C, p.K))
+        af = it.alpha_f
+
+        def step(s, f1, f0):
+            y, yv, ya = s[:n], s[n:2 * n], s[2 * n:]
+            z, w = it.history_terms(y, yv, ya)
+            y1 = a_inv @ ((1.0 - af) * f1 + af * f0 + p.M @ z + p.C @ w - af * (p.K @ y))
+            v1, a1 = it.advance(y, yv, ya, y1)
+            return np.concatenate([y1, v1, a1])
+
+        eye, zero3, zero = np.eye(3 * n), np.zeros(3 * n), np.zeros(n)
+        self._phi = np.array([step(eye[i], zero, zero) for i in range(3 * n)]).T
+        self._b1 = np.array([step(zero3, np.eye(n)[i], zero) for i in range(n)]).T
+        self._b0 = np.array([step(zero3, zero, np.eye(n)[i]) for i in range(n)]).T
+        self._b1_top = self._b1[:, p.top]
+        # head height response to its own unit contact force (pushes the head down)
+        self._head_compliance = -self._b1[p.top, p.top]
+
+    def _measure_window_radius(self) -> int:
+        """Nodes on each side beyond which A^-1 of a contact load is round-off."""
+        m = self.model
+        node = m.n_nodes // 2
+        rhs = np.zeros(m.n_free)
+        rhs[m.free_index[DOFS_PER_NODE * node + CW]] = 1.0
+        col = np.abs(self._effective.solve(rhs))
+        per_node = np.zeros(m.n_nodes)
+        np.maximum.at(per_node, np.flatnonzero(m.free_mask) // DOFS_PER_NODE, col)
+        significant = np.flatnonzero(per_node > LOCAL_RESPONSE_TOLERANCE * per_node.max())
+        return int(max(abs(significant[0] - node), abs(significant[-1] - node))) + 2
+
+    def _free_range(self, first_node: int, last_node: int) -> tuple[int, int]:
+        m = self.model
+        first_node, last_node = max(first_node, 0), min(last_node, m.n_nodes - 1)
+        start = int(self._node_first_free[first_node])
+        stop = int(self._node_first_free[last_node + 1]) if last_node + 1 < m.n_nodes else m.n_free
+        return start, stop
+
+    def _local_response(self, dofs: np.ndarray, loads: np.ndarray) -> _LocalResponse:
+        """A^-1 of loads on ``dofs`` (free indices): ``loads`` 1-D is one
+        combined load, 2-D one column per load."""
+        m = self.model
+        nodes = np.flatnonzero(m.free_mask)[dofs] // DOFS_PER_NODE
+        start, stop = self._free_range(int(nodes.min()) - self._window_nodes, int(nodes.max()) + self._window_nodes)
+        rhs = np.zeros((stop - start,) + loads.shape[1:])
+        np.add.at(rhs, dofs - start, loads)
+        x = self._effective.local_solve(start, stop, rhs if rhs.ndim == 2 else rhs[:, None])
+        return _LocalResponse(start, x if loads.ndim == 2 else x[:, 0])
+
+    def _element(self, index: int) -> _Element:
+        el = self._elements.get(index)
+        if el is None:
+            m = self.model
+            dofs = m.contact_dofs(index)
+            st = m.static
+            static = np.array([st.contact_w[index], st.contact_theta[index],
+                               st.contact_w[index + 1], st.contact_theta[index + 1]])
+            valid = dofs[dofs >= 0]
+            el = _Element(index, m.x[index], m.element_lengths[index], dofs, static,
+                          self._local_response(valid, np.eye(len(valid))))
+            self._elements[index] = el
+        return el
+
+    # ------------------------------------------------------------------ control
+    @property
+    def n_pantographs(self) -> int:
+        return len(self.pantograph_names)
+
+    @property
+    def position_m(self) -> np.ndarray:
+        """Odometer position of every pantograph [m]."""
+        return self._mesh_positions() + self._origin_m
+
+    def set_speed(self, speed_kmh: float) -> list[str]:
+        """Change the train speed (validated; the old one is kept on error)."""
+        warnings = self.cfg.validate_speed(speed_kmh)
+        self.speed_kmh = float(speed_kmh)
+        self.speed_mps = self.speed_kmh * KMH
+        self._constant_forces = self.panto.constant_forces(self.speed_kmh)
+        return warnings
+
+    def reset(self) -> None:
+        """Back to t = 0: the static equilibrium at the start position."""
+        m, p = self.model, self.panto
+        self.time_s = 0.0
+        self.step_index = 0
+        self._origin_m = 0.0
+        self._travel_m = self.cfg.simulation.start_position_m + float(self._offsets.max())
+        self._elements.clear()
+        n, nd = m.n_free, len(self._dropper_k)
+        self._actuator = np.zeros(self.n_pantographs)
+        self._slack = np.zeros(nd, dtype=bool)
+        self._slack_force = np.zeros(nd)
+        self.v, self.a = np.zeros(n), np.zeros(n)
+        self._static_start()
+        self._add_background_load()
+        self._contacts = self._contact_points(self._mesh_positions())
+        # three-level state: u[n-1] = u[n] at rest; A u and M u of both
+        self.u_prev = self.u.copy()
+        self._loads = self._current_loads()
+        self._loads_prev = self._loads
+        self._y = self._A @ self.u
+        self._y_prev = self._y.copy()
+        self._Mu = self._M @ self.u
+        self._Mu_prev = self._Mu.copy()
+        self._du = self.u[self._md] - self.u[self._cd]
+        self._dv = np.zeros(nd)
+        self._da = np.zeros(nd)
+        self._history = _History(self.n_pantographs, self._history_capacity, ring=self.continuous)
+        self.last_result: StepResult | None = None
+        self.active_set_failures = 0
+
+    def _mesh_positions(self) -> np.ndarray:
+        return self._travel_m - self._offsets - self._origin_m
+
+    def _on_line(self, x: float) -> bool:
+        return 0.0 <= x <= self.cfg.line.length_m
+
+    def _static_start(self) -> None:
+        """Static equilibrium of catenary and pantographs at the start positions
+        (droppers taut; pantographs on the line pressed against it, the others
+        against a rigid wire at the nominal height)."""
+        m, p = self.model, self.panto
+        x = self._mesh_positions()
+        on = np.array([self._on_line(xk) for xk in x])
+        kc = self.cfg.contact_stiffness_n_m
+        loads = np.array([m.contact_load_vector(xk) if on[k] else np.zeros(m.n_free)
+                          for k, xk in enumerate(x)]).T
+        flex_cols = BandedSPD(m.K).solve(loads) if on.any() else np.zeros_like(loads)
+        kp_inv = np.linalg.inv(p.K)
+        forces = self._constant_forces
+        z0 = np.array([self._static_height(xk) if on[k] else 0.0 for k, xk in enumerate(x)])
+        if self.prescribed_force_n is not None:
+            contact = self.prescribed_force_n * on.astype(float)
+        else:
+            system = np.eye(self.n_pantographs) / kc + loads.T @ flex_cols + kp_inv[np.ix_(p.top, p.top)]
+            contact = np.linalg.solve(system, (kp_inv @ forces)[p.top] - z0)
+            if np.any(contact <= 0.0):
+                raise ValueError("a pantograph does not reach the wire in its static start position "
+                                 "(static uplift too small)")
+        self.u = flex_cols @ contact
+        self._contact_force = contact.copy()
+        self._panto_state = np.concatenate([p.static_heights(forces, contact), np.zeros(2 * p.n)])
+        self._panto_forces = forces.copy()
+        self._panto_forces[p.top] -= contact
+
+    def _add_background_load(self) -> None:
+        m = self.model
+        load = np.zeros(m.n_free)
+        w = m.free_index[np.concatenate([DOFS_PER_NODE * np.arange(m.n_nodes) + MW,
+                                         DOFS_PER_NODE * np.arange(m.n_nodes) + CW])]
+        load[w[w >= 0]] = 1.0
+        deflection = BandedSPD(m.K).solve(load)
+        scale = BACKGROUND_DEFLECTION_M / np.abs(deflection).max()
+        self.u = self.u + scale * deflection
+        # the load enters every step's right-hand side: F[n+1] + 2 F[n] + F[n-1] on the fast path
+        self._background_rhs = (4.0 if self.fast else 1.0) * scale * load
+
+    def _static_height(self, x: float) -> float:
+        m = self.model
+        e = m.element_of(x)
+        return m.static_contact_height(e, m.shape_at(e, x))
+
+    def _contact_points(self, x: np.ndarray) -> list[_Contact]:
+        points = []
+        for xk in x:
+            if self._on_line(xk):
+                el = self._element(self.model.element_of(xk))
+                n = el.shape(xk)
+                points.append(_Contact(True, el, n, float(n @ el.static), el.response))
+            else:
+                points.append(_Contact(False))
+        return points
+
+    def _current_loads(self) -> tuple[np.ndarray, np.ndarray]:
+        """Free-DOF loads of this step's contact forces and slack corrections (sparse)."""
+        dofs, vals = [], []
+        for k, c in enumerate(self._contacts):
+            if c.on_line and self._contact_force[k]:
+                dofs.append(c.element.dofs)
+                vals.append(self._contact_force[k] * c.n)
+        if self._slack.any():
+            s = self._slack_force[self._slack]
+            dofs += [self._md[self._slack], self._cd[self._slack]]
+            vals += [s, -s]
+        if not dofs:
+            return np.zeros(0, dtype=int), np.zeros(0)
+        return np.concatenate(dofs), np.concatenate(vals)
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, actuator_forces_n=0.0) -> StepResult:
+        """Advance one time step with the given actuator force(s) on the frame(s)."""
+        act = np.broadcast_to(np.asarray(actuator_forces_n, dtype=float), (self.n_pantographs,))
+        if not np.all(np.isfinite(act)):
+            raise ValueError("actuator forces must be finite")
+        it, p = self.integrator, self.panto
+        self._actuator = act.copy()
+
+        # 1. predictors
+        if self.fast:
+            b1, b2, b3, b4 = self._b
+            rhs = self._Mu * b1
+            daxpy(self._y, rhs, a=b2)
+            daxpy(self._Mu_prev, rhs, a=b3)
+            daxpy(self._y_prev, rhs, a=b4)
+            dofs, vals = self._loads
+            np.add.at(rhs, dofs, 2.0 * vals)
+            dofs, vals = self._loads_prev
+            np.add.at(rhs, dofs, vals)
+            rhs += self._background_rhs
+        else:
+            af = it.alpha_f
+            alpha_r, beta_r = self._rayleigh
+            z, w = it.history_terms(self.u, self.v, self.a)
+            rhs = self._M @ (z + alpha_r * w) + self._K @ (beta_r * w - af * self.u)
+            if af:
+                dofs, vals = self._loads
+                np.add.at(rhs, dofs, af * vals)
+            rhs += self._background_rhs
+        u_free = self._effective.solve(rhs)
+
+        f_known = self._constant_forces.copy()
+        f_known[p.bottom] += act
+        s_free = self._phi @ self._panto_state + self._b1 @ f_known + self._b0 @ self._panto_forces
+
+        # 2.-3. contacts and slack droppers at the new positions
+        self._travel_m += self.speed_mps * self.dt
+        x = self._mesh_positions()
+        self._contacts = self._contact_points(x)
+        contact, u_new = self._solve_constraints(u_free, s_free[p.top])
+
+        # 4. superpose and advance
+        self._panto_state = s_free - self._b1_top @ contact
+        self._panto_forces = f_known
+        self._panto_forces[p.top] -= contact
+        self._contact_force = contact
+        du_new = u_new[self._md] - u_new[self._cd]
+        if self.fast:
+            self.u_prev, self.u = self.u, u_new
+            self._loads_prev, self._loads = self._loads, self._current_loads()
+            dofs, vals = self._loads
+            np.add.at(rhs, dofs, vals)
+            self._y_prev, self._y = self._y, rhs
+            self._Mu_prev, self._Mu = self._Mu, self._M @ u_new
+            dv_new = it.c1 * (du_new - self._du) - self._dv
+            self._da = it.c0 * (du_new - self._du) - it.c2 * self._dv - self._da
+        else:
+            self.v, self.a = it.advance(self.u, self.v, self.a, u_new)
+            self.u_prev, self.u = self.u, u_new
+            self._loads = self._current_loads()
+            dv_new = self.v[self._md] - self.v[self._cd]
+            self._da = self.a[self._md] - self.a[self._cd]
+        self._du, self._dv = du_new, dv_new
+        self.step_index += 1
+        self.time_s = self.step_index * self.dt
+
+        result = self._result(x)
+        if self.continuous:
+            self._recycle_span_if_due()
+        self.last_result = result
+        return result
+
+    def _solve_constraints(self, u_free: np.ndarray, head_free: np.ndarray):
+        """Contact forces and slack-dropper corrections of this step, and the
+        displacements with them (active-set loop on a small dense system)."""
+        it = self.integrator
+        omega = 1.0 - it.alpha_f
+        contacts = self._contacts
+        n_p = self.n_pantographs
+        # dropper force law F = t0 + kk du[n+1] (Rayleigh stiffness damping included)
+        beta_r = self._rayleigh[1]
+        t0 = self._dropper_t0 + beta_r * self._dropper_k * (-it.c1 * self._du + it.c4 * self._dv + it.c5 * self._da)
+        kk = self._dropper_kk
+        z0 = np.array([c.static_height for c in contacts])
+        w_free = np.array([c.wire(u_free) for c in contacts])
+        g = [None if not c.on_line else _LocalResponse(c.response.start, c.response.values @ c.n)
+             for c in contacts]
+
+        prescribed = self.prescribed_force_n is not None
+        if prescribed:
+            in_contact = np.array([c.on_line for c in contacts])
+        else:
+            in_contact = self._contact_force > 0.0
+        slack = self._slack.copy() if self._slack_enabled else self._slack
+        for _ in range(MAX_ACTIVE_SET_PASSES):
+            contact, s = self._solve_active(in_contact, slack, g, u_free, head_free, w_free, z0, t0, kk,
+                                            omega, prescribed)
+            u_new = u_free.copy()
+            for k in range(n_p):
+                if contact[k] and g[k] is not None:
+                    g[k].add_to(u_new, omega * contact[k])
+            for j in np.flatnonzero(slack):
+                self._dropper_response[j].add_to(u_new, omega * s[j])
+            if prescribed:
+                new_contact = in_contact
+            else:
+                gaps = head_free + self._head_compliance * contact - z0 - np.array([c.wire(u_new) for c in contacts])
+                new_contact = np.where(in_contact, contact > 0.0, gaps > 0.0)
+            if self._slack_enabled:
+                force = t0 + kk * (u_new[self._md] - u_new[self._cd])
+                new_slack = np.where(slack, s < 0.0, force < 0.0)
+            else:
+                new_slack = slack
+            if np.array_equal(new_contact, in_contact) and np.array_equal(new_slack, slack):
+                break
+            in_contact, slack = new_contact, new_slack
+        else:
+            self.active_set_failures += 1
+        self._slack = slack
+        self._slack_force = np.where(slack, s, 0.0)
+        return np.where(in_contact, contact, 0.0), u_new
+
+    def _solve_active(self, in_contact, slack, g, u_free, head_free, w_free, z0, t0, kk, omega, prescribed):
+        """Forces of the active contacts and slack droppers (a small dense solve).
+
+        contact k:  P_k (1/kc - c_k) + omega sum_l (N_k . g_l) P_l + omega sum_j (N_k . h_j) s_j
+                      = head_free_k - z0_k - N_k . u_free
+        dropper j:  s_j - kk_j omega [sum_l d_j . g_l P_l + sum_i d_j . h_i s_i] = t0_j + kk_j d_j . u_free
+        """
+        n_p = self.n_pantographs
+        contact = np.zeros(n_p)
+        s = np.zeros(len(kk))
+        contacts = self._contacts
+        ci = [] if prescribed else [k for k in range(n_p) if in_contact[k]]
+        sj = list(np.flatnonzero(slack))
+        known_u, known_w = u_free, w_free
+        if prescribed:
+            contact[:] = np.where(in_contact, self.prescribed_force_n, 0.0)
+            if sj:
+                known_u = u_free.copy()
+                for k in range(n_p):
+                    if g[k] is not None and contact[k]:
+                        g[k].add_to(known_u, omega * contact[k])
+        size = len(ci) + len(sj)
+        if size == 0:
+            return contact, s
+        if not sj and len(ci) == 1:  # the common case: one pantograph in contact, no slack dropper
+            k = ci[0]
+            c = contacts[k]
+            diag = 1.0 / self.cfg.contact_stiffness_n_m - self._head_compliance[k]
+            if c.on_line:
+                diag += omega * float(c.n @ g[k].at(c.element.dofs))
+            contact[k] = (head_free[k] - z0[k] - known_w[k]) / diag
+            return contact, s
+
+        mat = np.zeros((size, size))
+        rhs = np.zeros(size)
+        md, cd = self._md, self._cd
+        for r, k in enumerate(ci):
+            c = contacts[k]
+            mat[r, r] += 1.0 / self.cfg.contact_stiffness_n_m - self._head_compliance[k]
+            rhs[r] = head_free[k] - z0[k] - known_w[k]
+            if not c.on_line:
+                continue
+            for col, l in enumerate(ci):
+                if g[l] is not None:
+                    mat[r, col] += omega * float(c.n @ g[l].at(c.element.dofs))
+            for col, j in enumerate(sj, start=len(ci)):
+                mat[r, col] += omega * float(c.n @ self._dropper_response[j].at(c.element.dofs))
+        for r, j in enumerate(sj, start=len(ci)):
+            pair = np.array([md[j], cd[j]])
+            mat[r, r] += 1.0
+            rhs[r] = t0[j] + kk[j] * (known_u[md[j]] - known_u[cd[j]])
+            for col, l in enumerate(ci):
+                if g[l] is not None:
+                    vals = g[l].at(pair)
+                    mat[r, col] -= kk[j] * omega * (vals[0] - vals[1])
+            for col, i in enumerate(sj, start=len(ci)):
+                vals = self._dropper_response[i].at(pair)
+                mat[r, col] -= kk[j] * omega * (vals[0] - vals[1])
+        sol = np.linalg.solve(mat, rhs)
+        for r, k in enumerate(ci):
+            contact[k] = sol[r]
+        for r, j in enumerate(sj, start=len(ci)):
+            s[j] = sol[r]
+        return contact, s
+
+    # ------------------------------------------------------------------ output
+    def _result(self, x: np.ndarray) -> StepResult:
+        m, p = self.model, self.panto
+        span = self.cfg.line.span_length_m
+        n = p.n
+        samples = []
+        row = np.zeros((len(_History.FIELDS), self.n_pantographs))
+        for k, name in enumerate(self.pantograph_names):
+            c = self._contacts[k]
+            uplift = c.wire(self.u)
+            support = int(min(max(round(x[k] / span), 0), self.cfg.line.n_spans))
+            sdof = m.support_contact_dof[support]
+            s_uplift = float(self.u[sdof]) if sdof >= 0 else 0.0
+            sl = slice(p.bottom[k], p.top[k] + 1)
+            position = x[k] + self._origin_m
+            force = float(self._contact_force[k])
+            support_x = support * span + self._origin_m
+            samples.append(PantographSample(
+                name=name, position_m=position, contact_force_n=force, in_contact=force > 0.0,
+                on_line=c.on_line, uplift_m=uplift, positions_m=self._panto_state[sl].copy(),
+                velocities_mps=self._panto_state[n:2 * n][sl].copy(), actuator_force_n=float(self._actuator[k]),
+                nearest_support_x_m=support_x, nearest_support_uplift_m=s_uplift))
+            row[:, k] = (self.time_s, position, force, uplift, force > 0.0, support_x, s_uplift)
+        self._history.append(row)
+        return StepResult(self.time_s, self.step_index, tuple(samples))
+
+    @property
+    def pantograph_heights(self) -> np.ndarray:
+        return self._panto_state[: self.panto.n].copy()
+
+    @property
+    def finished(self) -> bool:
+        if self.continuous:
+            return False
+        x = self._mesh_positions()
+        if x.max() >= self.cfg.line.length_m:
+            return True
+        return self.end == "window" and x.min() >= self.window_m[1]
+
+    def wire_profile(self) -> WireProfile:
+        m = self.model
+        s = m.static
+        base = self.cfg.line.contact_wire_height_m
+        mw, cw = m.node_displacements(self.u)
+        d = m.dropper_nodes
+        messenger = base + s.messenger_w + mw
+        contact = base + s.contact_w + cw
+        return WireProfile(x_m=m.x + self._origin_m, messenger_z_m=messenger, contact_z_m=contact,
+                           dropper_x_m=m.x[d] + self._origin_m, dropper_top_z_m=messenger[d],
+                           dropper_bottom_z_m=contact[d])
+
+    def history(self, pantograph: int = 0) -> dict[str, np.ndarray]:
+        """Per-step samples so far: time, x, force, uplift, in_contact, support_x, support_uplift."""
+        return self._history.arrays(pantograph)
+
+    def statistics(self) -> tuple[ContactStatistics | None, ...]:
+        """EN 50318 statistics per pantograph over the analysed window (in
+        continuous mode: everything from the window's start on)."""
+        out = []
+        window = (self.window_m[0], math.inf) if self.continuous else self.window_m
+        for k in range(self.n_pantographs):
+            h = self.history(k)
+            try:
+                out.append(contact_statistics(h["time"], h["x"], h["force"], h["uplift"], window,
+                                              support_x_m=h["support_x"], support_uplift_m=h["support_uplift"],
+                                              cutoff_hz=self.cfg.analysis.filter_cutoff_hz))
+            except ValueError:
+                out.append(None)
+        return tuple(out)
+
+    def energy(self) -> float:
+        """Kinetic + elastic energy of the catenary's dynamic displacement (for checks)."""
+        v = self.v if not self.fast else self._velocity_estimate()
+        return 0.5 * float(v @ (self._M @ v)) + 0.5 * float(self.u @ (self._K @ self.u))
+
+    def _velocity_estimate(self) -> np.ndarray:
+        raise NotImplementedError("velocities are not kept on the fast path; use fast=False")
+
+    # ------------------------------------------------------------------ continuous mode
+    def _recycle_span_if_due(self) -> None:
+        """Moving window: once the leading pantograph is past the middle of the
+        line plus one span, drop the rear span and append an undisturbed one
+        ahead (zero dynamic displacement: the static equilibrium)."""
+        line = self.cfg.line
+        if self._mesh_positions().max() < (line.n_spans // 2 + 1) * line.span_length_m:
+            return
+        m = self.model
+        shift = DOFS_PER_NODE * m.nodes_per_span
+
+        def moved(vec):
+            full = m.full_vector(vec)
+            out = np.zeros_like(full)
+            out[:-shift] = full[shift:]
+            return out[m.free_mask]
+
+        self.u, self.u_prev, self.v, self.a = (moved(v) for v in (self.u, self.u_prev, self.v, self.a))
+        self._y, self._y_prev = self._A @ self.u, self._A @ self.u_prev
+        self._Mu, self._Mu_prev = self._M @ self.u, self._M @ self.u_prev
+        per_span = len(line.dropper_positions_m)
+
+        def moved_droppers(arr):
+            out = np.zeros_like(arr)
+            out[:-per_span] = arr[per_span:]
+            return out
+
+        self._slack, self._slack_force = moved_droppers(self._slack), moved_droppers(self._slack_force)
+        self._du, self._dv, self._da = (moved_droppers(a) for a in (self._du, self._dv, self._da))
+        self._origin_m += line.span_length_m
+        self._elements.clear()
+        self._contacts = self._contact_points(self._mesh_positions())
+        # The force records of the last two steps belong to the shifted mesh:
+        # rebuild them there (dofs move with the shift; loads that fall off are dropped).
+        self._loads = self._shift_loads(self._loads, shift)
+        self._loads_prev = self._shift_loads(self._loads_prev, shift)
+
+    def _shift_loads(self, loads, shift_full: int):
+        m = self.model
+        dofs, vals = loads
+        if not len(dofs):
+            return loads
+        full = np.flatnonzero(m.free_mask)[dofs] - shift_full
+        keep = full >= 0
+        new = m.free_index[full[keep]]
+        ok = new >= 0
+        return new[ok], vals[keep][ok]

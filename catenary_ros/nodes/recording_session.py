@@ -1,0 +1,111 @@
+"""One MCAP file per run, written from inside the sim node through catenary_ros.recording.writer.McapRecorder.
+
+This module only decides *what* goes into the file (name, channels, metadata, attachment) and when a file
+starts and ends; the format itself is the recorder's job.
+"""
+from __future__ import annotations
+
+import json
+import re
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Optional, Tuple
+
+CONFIG_METADATA = 'catenary_ros.config'
+PARAMETERS_METADATA = 'catenary_ros.parameters'
+
+
+class RecordingError(RuntimeError):
+    """The recording cannot be started (directory not writable, recorder unavailable, ...)."""
+
+
+def flatten(data: Any, prefix: str = '') -> dict[str, str]:
+    """Nested dicts -> {'dotted.key': text}; strings as they are, everything else as JSON (lists included)."""
+    out: dict[str, str] = {}
+    if isinstance(data, Mapping):
+        for key, value in data.items():
+            out.update(flatten(value, f'{prefix}.{key}' if prefix else str(key)))
+    elif isinstance(data, str):
+        out[prefix] = data
+    else:
+        out[prefix] = json.dumps(data)
+    return out
+
+
+def file_name(config_name: str, speed_kmh: float, now: Optional[datetime] = None) -> str:
+    """e.g. '20250101T120000.123Z_seed_ktx_300kmh.mcap' (UTC, ms: resets in the same second stay apart)."""
+    now = now or datetime.now(timezone.utc)
+    safe = re.sub(r'[^A-Za-z0-9_.-]+', '_', config_name).strip('_') or 'model'
+    return f'{now.strftime("%Y%m%dT%H%M%S")}.{now.microsecond // 1000:03d}Z_{safe}_{speed_kmh:g}kmh.mcap'
+
+
+class RunRecording:
+    """The recorder of the current run plus the list of channels to register in every new file."""
+
+    def __init__(self, record_dir: str, channels: Iterable[Tuple[str, type, Any]], logger):
+        self.record_dir = Path(record_dir)
+        self.channels = list(channels)        # (fully resolved topic, msg type, QoSProfile)
+        self.logger = logger
+        self.recorder = None
+        self.files: list[str] = []
+
+    @property
+    def active(self) -> bool:
+        return self.recorder is not None
+
+    def start(self, cfg, speed_kmh: float, parameters: Mapping[str, Any]) -> str:
+        """Open a new file for a run of `cfg` at `speed_kmh`; returns its path."""
+        self.close()
+        try:
+            from catenary_ros.recording.writer import McapRecorder, RecorderOptions
+            from catenary_ros.recording.writer import RecordingError as WriterError
+        except ImportError as exc:
+            raise RecordingError(f'MCAP recording unavailable ({exc}); set record:=false') from None
+        try:
+            self.record_dir.mkdir(parents=True, exist_ok=True)
+            path = self.record_dir / file_name(cfg.name, speed_kmh)
+            rec = McapRecorder(str(path), options=RecorderOptions())
+        except OSError as exc:
+            raise RecordingError(f'record_dir {str(self.record_dir)!r}: cannot write a recording there: '
+                                 f'{exc.strerror or exc}') from None
+        except WriterError as exc:
+            raise RecordingError(f'record_dir {str(self.record_dir)!r}: {exc}') from None
+        for topic, msg_type, qos in self.channels:
+            rec.register(topic, msg_type, qos)
+        rec.add_metadata(CONFIG_METADATA, flatten(cfg.to_dict()))
+        rec.add_metadata(PARAMETERS_METADATA, {k: v if isinstance(v, str) else json.dumps(v)
+                                               for k, v in parameters.items()})
+        source = getattr(cfg, 'source_path', None)
+        rec.add_attachment(Path(source).name if source else f'{cfg.name}.yaml', 'application/yaml',
+                           cfg.source_text.encode('utf-8'), 0)
+        self.recorder = rec
+        self.files.append(str(rec.path))
+        return str(rec.path)
+
+    def write(self, topic: str, msg, log_time_ns: int, publish_time_ns: Optional[int] = None) -> None:
+        if self.recorder is None:
+            return
+        try:
+            self.recorder.write(topic, msg, log_time_ns, publish_time_ns)
+        except RuntimeError as exc:   # the writer's RecordingError (disk full, ...): stop recording, keep running
+            self.logger.error(f'recording stopped: {exc}')
+            self.close()
+
+    def close(self) -> Optional[str]:
+        """Finish the current file (idempotent). Returns its path, or None if none was open."""
+        rec, self.recorder = self.recorder, None
+        if rec is None:
+            return None
+        try:
+            rec.close()
+        except RuntimeError as exc:
+            self.logger.error(f'recording {rec.path}: {exc}')
+        return str(rec.path)
+
+    def stats(self) -> dict:
+        rec = self.recorder
+        if rec is None:
+            return {'recording': 'off' if not self.files else 'closed', 'recording_file': self.files[-1]
+                    if self.files else '-'}
+        return {'recording': 'on', 'recording_file': str(rec.path), 'recording_messages': rec.messages_written,
+                'recording_bytes': rec.bytes_written}

@@ -1,0 +1,667 @@
+"""The `sim` node: the physics core as a live ROS 2 model (`ros2 run catenary_ros sim`).
+
+It holds no physics. A steady-clock timer runs the physics steps that are due (catch-up, several per tick, see
+pacing.py) through `Simulation.step`, publishes the results as messages stamped with the simulated time (and
+/clock), takes actuator commands (actuator.py), offers reset / pause / step services, validates parameters
+(parameters.py), records every run to MCAP (recording_session.py) and, with `lockstep`, waits at each control
+step for the controller's answer (lockstep.py). Topics, parameters and timing are documented in docs/node.md.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any, Optional
+
+import rclpy
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from std_srvs.srv import SetBool, Trigger
+from visualization_msgs.msg import MarkerArray
+
+from catenary_ros.nodes import diagnostics as diag
+from catenary_ros.nodes import messages as m
+from catenary_ros.nodes.actuator import REJECTED, ActuatorInput
+from catenary_ros.nodes.lockstep import LockstepGate
+from catenary_ros.nodes.pacing import UNLIMITED, Pacer, RtfMeter
+from catenary_ros.nodes.parameters import (LIVE, SIM_PARAMETERS, ParameterError, check_values, declare,
+                                           default_model_config_path, publish_every_steps)
+from catenary_ros.nodes.recording_session import RecordingError, RunRecording
+
+NODE_NAME = 'sim'
+#: Longest a tick keeps stepping before it returns to the executor (services, commands, diagnostics stay
+#: responsive even when real_time_factor is 0 or the loop is overloaded).
+TICK_BUDGET_S = 0.01
+#: A backlog longer than this (wall time) is dropped from the schedule (counted as a rebase; see pacing.py).
+MAX_LAG_S = 0.1
+#: Lockstep, first wait after start/reset: the state is sent again this often until a controller answers, in
+#: case the controller's first message got lost while its DDS endpoints were still being matched.
+LOCKSTEP_REPUBLISH_S = 0.2
+#: Lockstep with several pantographs: after the first controller connects, give the others this long.
+LOCKSTEP_SETTLE_S = 1.0
+WARN_THROTTLE_S = 5.0
+
+
+class StartupError(Exception):
+    """The node cannot start (bad model config, bad parameter, recording impossible): message for the user."""
+
+
+def _load_config(path: str):
+    from catenary_ros.core.config import ConfigError, load_model_config
+    try:
+        return load_model_config(path)
+    except ConfigError as exc:
+        raise StartupError(str(exc)) from None
+    except OSError as exc:
+        raise StartupError(f'{path}: cannot read the model config: {exc.strerror or exc}') from None
+
+
+class SimNode(Node):
+    def __init__(self, **node_kwargs):
+        super().__init__(NODE_NAME, **node_kwargs)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.exit_requested = False
+        self.exit_code = 0
+        self._warned_at: dict[str, float] = {}
+
+        # -- parameters: config_file first, the model config gives the defaults of speed and step -------------
+        p: dict[str, Any] = {}
+        try:
+            p['config_file'] = declare(self, SIM_PARAMETERS['config_file'], default_model_config_path())
+            cfg = _load_config(p['config_file'])
+            p['speed_kmh'] = declare(self, SIM_PARAMETERS['speed_kmh'], cfg.simulation.speed_kmh)
+            p['time_step_s'] = declare(self, SIM_PARAMETERS['time_step_s'], cfg.simulation.time_step_s)
+            for name, spec in SIM_PARAMETERS.items():
+                if name not in p:
+                    p[name] = declare(self, spec)
+        except ParameterError as exc:
+            raise StartupError(str(exc)) from None
+        self.p = p
+        self._pending_cfg = None        # a config_file accepted at runtime, used at the next reset
+
+        self._cfg = None
+        self.sim = None
+        self._pubs: list[dict] = []      # per pantograph: relative topic -> publisher
+        self._subs: list = []
+        self._builders: list[m.SampleMessages] = []
+        self._actuators: list[ActuatorInput] = []
+        self._actuator_topics: list[str] = []
+        self._clock_pub = self.create_publisher(ClockMsg, m.CLOCK, m.qos(m.FAST_QOS_DEPTH))
+        self._diag_pub = self.create_publisher(DiagnosticArray, m.DIAGNOSTICS, m.qos(m.SLOW_QOS_DEPTH))
+        self._profile_pub = self.create_publisher(MarkerArray, m.WIRE_PROFILE, m.qos(m.SLOW_QOS_DEPTH))
+        self._recording: Optional[RunRecording] = None
+        self._tick_timer = None
+        self._diag_timer = None
+
+        self._build_run(cfg, startup=True)   # simulation, publishers, pacing, lockstep, recording
+        self._diag_timer = self.create_timer(1.0 / p['diagnostics_rate_hz'], self._publish_diagnostics,
+                                             clock=self._steady)
+        self.create_service(Trigger, 'reset', self._on_reset)
+        self.create_service(SetBool, 'pause', self._on_pause)
+        self.create_service(Trigger, 'step', self._on_step)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self._remember_on_reset()
+
+        names = ', '.join(self.sim.pantograph_names)
+        self.get_logger().info(
+            f'{cfg.name}: {self.sim.speed_kmh:g} km/h, dt {self.sim.dt:g} s, run_mode {p["run_mode"]}, '
+            f'real_time_factor {p["real_time_factor"]:g}, pantograph(s) {names}, lockstep {p["lockstep"]}'
+            + (f', recording to {self._recording.recorder.path}' if self._recording and self._recording.active
+               else ', not recording'))
+        for warning in cfg.warnings:
+            self.get_logger().warning(f'{cfg.name}: {warning}')
+
+    # ==========================================================================================================
+    # building a run
+    # ==========================================================================================================
+    def _build_run(self, cfg, startup: bool = False) -> None:
+        """(Re)create the simulation and everything that depends on it, from the current parameter values.
+
+        At startup a recording that cannot be started is fatal (StartupError); on a later reset it is logged and
+        the run goes on unrecorded."""
+        from catenary_ros.core.simulation import Simulation
+        p = self.p
+        try:
+            sim = Simulation(cfg, speed_kmh=p['speed_kmh'], time_step_s=p['time_step_s'],
+                             continuous=p['run_mode'] == 'continuous')
+        except ValueError as exc:   # ConfigError included: e.g. speed above the wave speed, bad step
+            raise StartupError(f'{cfg.source_path}: {exc}' if str(cfg.source_path) not in str(exc) else str(exc)) \
+                from None
+        try:
+            m.check_pantograph_names(sim.pantograph_names)
+        except ValueError as exc:
+            raise StartupError(f'{cfg.source_path}: {exc}') from None
+        old_names = self.sim.pantograph_names if self.sim is not None else None
+        self._cfg, self.sim = cfg, sim
+        self._run_mode = p['run_mode']
+        self._lockstep = p['lockstep']
+        if old_names != sim.pantograph_names:
+            self._make_pantograph_endpoints()
+        self._builders = [m.SampleMessages(name, sim.mass_names[i]) for i, name in enumerate(sim.pantograph_names)]
+        self._update_rates()
+        self._gate = LockstepGate(p['control_period_steps'], p['lockstep_timeout_s']) if self._lockstep else None
+        self._tick_period_s = p['tick_period_s']
+        self._pacer = Pacer(sim.dt, p['real_time_factor'], self._tick_period_s, MAX_LAG_S)
+        if self._tick_timer is not None:
+            self._tick_timer.cancel()
+            self.destroy_timer(self._tick_timer)
+        self._tick_timer = self.create_timer(self._tick_period_s, self._on_tick, clock=self._steady)
+        self._late_ticks_reported = 0
+        self._timeouts_reported = 0
+        self._begin_run(startup)
+
+    def _begin_run(self, startup: bool = False) -> None:
+        """State of a new run at t = 0 (after building, or after sim.reset()): no commands held, no lockstep
+        wait, fresh pacing and a new recording file."""
+        for act in self._actuators:
+            act.clear()
+        if self._gate is not None:
+            self._gate.cancel()
+        self._lockstep_starting = self._lockstep
+        self._lockstep_first_wait = False
+        self._lockstep_connected_at: Optional[float] = None
+        self._last_control_msgs: list = []
+        self._last_republish_s = 0.0
+        self._paused = False
+        self._finished = False
+        self._last_res = None
+        self._final_stats = None
+        now = self._now_s()
+        self._started_wall_s = now
+        self._pacer.restart(now)
+        self._rtf = RtfMeter()
+        if not self._lockstep_starting:
+            self._rtf.start(now)
+        try:
+            self._start_recording()
+        except StartupError as exc:
+            if startup:
+                raise
+            self.get_logger().error(f'recording not started: {exc}')
+
+    def _make_pantograph_endpoints(self) -> None:
+        """Publishers and the actuator subscription per pantograph, under the naming scheme of messages.py."""
+        for pubs in self._pubs:
+            for pub in pubs.values():
+                self.destroy_publisher(pub)
+        for sub in self._subs:
+            self.destroy_subscription(sub)
+        names = self.sim.pantograph_names
+        self._pubs, self._subs, self._actuators, self._actuator_topics = [], [], [], []
+        fast = m.qos(m.FAST_QOS_DEPTH)
+        for i, name in enumerate(names):
+            ns = m.pantograph_namespace(names, i)
+            self._pubs.append({topic: self.create_publisher(msg_type, ns + topic, fast)
+                               for topic, msg_type in m.FAST_TOPIC_TYPES.items()})
+            sub = self.create_subscription(WrenchStamped, ns + m.ACTUATOR_FORCE,
+                                           lambda msg, i=i: self._on_command(i, msg), fast)
+            self._subs.append(sub)
+            self._actuator_topics.append(sub.topic_name)
+            self._actuators.append(ActuatorInput(self.p['actuator_timeout_s'], self.p['max_actuator_force_n']))
+        self._rejects_reported = [0] * len(names)
+
+    def _update_rates(self) -> None:
+        dt = self.sim.dt
+        self._publish_every = publish_every_steps(self.p['publish_rate_hz'], dt)
+        rate = self.p['profile_rate_hz']
+        self._profile_every = publish_every_steps(rate, dt) if rate > 0.0 else 0
+
+    def _channels(self) -> list:
+        fast, slow = m.qos(m.FAST_QOS_DEPTH), m.qos(m.SLOW_QOS_DEPTH)
+        channels = [(self._clock_pub.topic_name, ClockMsg, fast),
+                    (self._diag_pub.topic_name, DiagnosticArray, slow),
+                    (self._profile_pub.topic_name, MarkerArray, slow)]
+        for pubs in self._pubs:
+            channels += [(pub.topic_name, m.FAST_TOPIC_TYPES[topic], fast) for topic, pub in pubs.items()]
+        channels += [(topic, WrenchStamped, fast) for topic in self._actuator_topics]
+        return channels
+
+    def _start_recording(self) -> None:
+        if not self.p['record']:
+            self._recording = None
+            return
+        self._recording = RunRecording(self.p['record_dir'], self._channels(), self.get_logger())
+        try:
+            self._recording.start(self._cfg, self.sim.speed_kmh, self.p)
+        except RecordingError as exc:
+            self._recording = None
+            raise StartupError(str(exc)) from None
+
+    def _close_recording(self) -> None:
+        if self._recording is not None and self._recording.active:
+            path = self._recording.close()
+            self.get_logger().info(f'recording closed: {path}')
+
+    # ==========================================================================================================
+    # stepping
+    # ==========================================================================================================
+    def _now_s(self) -> float:
+        return time.monotonic()
+
+    def _on_tick(self) -> None:
+        now = self._now_s()
+        if self._paused or self._finished:
+            return
+        if self._lockstep_starting and not self._check_lockstep_start(now):
+            return
+        if self._gate is not None and self._gate.waiting:
+            self._check_lockstep_wait(now)
+            if self._gate.waiting:
+                return
+        self._advance(now)
+
+    def _advance(self, now: float) -> None:
+        """Run the steps the schedule wants now, until the tick budget, a lockstep wait or the end of the pass."""
+        if self._paused or self._finished or self._lockstep_starting:
+            return
+        due = self._pacer.steps_due(now)
+        done = 0
+        deadline = now + TICK_BUDGET_S
+        gate = self._gate
+        while done < due:
+            self._step_once()
+            done += 1
+            if self._finished or self.exit_requested or (gate is not None and gate.waiting):
+                break
+            if time.monotonic() > deadline:
+                break
+        end = time.monotonic()
+        # Waiting for a lockstep answer is the protocol, not an overload: no late tick for it.
+        self._pacer.tick_done(done, end, count_late=gate is None)
+        if done:
+            self._rtf.update(end, done * self.sim.dt)
+
+    def _step_once(self, force_publish: bool = False) -> None:
+        sim = self.sim
+        t_s = sim.time_s
+        forces = []
+        for i, act in enumerate(self._actuators):
+            force, went_stale = act.force_for_step(t_s)
+            if went_stale:
+                self._warn(f'stale{i}', f'{sim.pantograph_names[i]}: actuator command is stale (no command for '
+                           f'more than {act.timeout_s:g} s of simulated time): actuator force back to 0 N')
+            forces.append(force)
+        res = sim.step(forces)
+        self._last_res = res
+        k = res.step_index
+        t_ns = m.sim_time_ns(res.time_s)
+        control = self._gate is not None and self._gate.is_control_step(k)
+        if force_publish or control or k % self._publish_every == 0:
+            self._publish_fast(res, t_ns, keep=control)
+        if self._profile_every and k % self._profile_every == 0:
+            self._publish_profile(t_ns)
+        if self._run_mode != 'continuous' and sim.finished:
+            self._end_of_pass()
+            return
+        if control and not force_publish:
+            self._begin_lockstep_wait(t_ns)
+
+    def _publish_fast(self, res, t_ns: int, keep: bool = False) -> None:
+        stamp = m.stamp(t_ns)
+        rec = self._recording if self._recording is not None and self._recording.active else None
+        sent = []
+        if self.p['publish_clock']:
+            clock = ClockMsg(clock=stamp)
+            self._clock_pub.publish(clock)
+            sent.append((self._clock_pub, clock))
+        for pubs, builder, sample in zip(self._pubs, self._builders, res.pantographs):
+            for topic, msg in builder.build(stamp, sample).items():
+                pub = pubs[topic]
+                pub.publish(msg)
+                sent.append((pub, msg))
+        if rec is not None:
+            for pub, msg in sent:
+                rec.write(pub.topic_name, msg, t_ns)
+        if keep:
+            self._last_control_msgs = sent
+
+    def _publish_profile(self, t_ns: int) -> None:
+        msg = m.wire_profile_markers(m.stamp(t_ns), self.sim.wire_profile())
+        self._profile_pub.publish(msg)
+        if self._recording is not None and self._recording.active:
+            self._recording.write(self._profile_pub.topic_name, msg, t_ns)
+
+    def _end_of_pass(self) -> None:
+        stats = self.sim.statistics()
+        self._final_stats = stats
+        for name, st in zip(self.sim.pantograph_names, stats):
+            if st is None:
+                self.get_logger().info(f'pass finished: {name}: not enough data for statistics')
+                continue
+            d = st.to_dict()
+            self.get_logger().info(
+                f'pass finished: {name}: Fm {d["fm_n"]:.1f} N, sigma {d["sigma_n"]:.1f} N, '
+                f'Fmax {d["max_n"]:.1f} N, Fmin {d["min_n"]:.1f} N, contact loss {d["contact_loss_pct"]:.2f} %, '
+                f'max uplift at support {1000 * d["max_support_uplift_m"]:.1f} mm')
+        self._close_recording()
+        if self._gate is not None:
+            self._gate.cancel()
+        if self._run_mode == 'loop':
+            self._restart('loop: next pass')
+            return
+        self._finished = True
+        self._rtf.pause(self._now_s())
+        if self.p['exit_at_end']:
+            self.get_logger().info('single run finished: exiting (exit_at_end)')
+            self.exit_requested = True
+            self.exit_code = 0
+        else:
+            self.get_logger().info('single run finished: idle (call the reset service to run again)')
+
+    def _restart(self, reason: str) -> Optional[str]:
+        """Reset to t = 0 (new recording file). Returns an error text, or None on success."""
+        self._close_recording()
+        cfg = self._pending_cfg or self._cfg
+        on_reset_changed = self._pending_cfg is not None or any(
+            self.p[name] != self._active_on_reset.get(name) for name in self._active_on_reset)
+        try:
+            if on_reset_changed:
+                self._build_run(cfg)
+            else:
+                self.sim.reset()
+                self._begin_run()
+        except StartupError as exc:
+            self.get_logger().error(f'reset failed: {exc}')
+            return str(exc)
+        self._pending_cfg = None
+        self._remember_on_reset()
+        self.get_logger().info(f'{reason}: back to t = 0'
+                               + (f', recording to {self._recording.recorder.path}'
+                                  if self._recording is not None and self._recording.active else ''))
+        return None
+
+    def _remember_on_reset(self) -> None:
+        self._active_on_reset = {name: self.p[name] for name, spec in SIM_PARAMETERS.items()
+                                 if spec.applies != LIVE}
+
+    # ==========================================================================================================
+    # lockstep
+    # ==========================================================================================================
+    def _controlled(self) -> list[int]:
+        """Pantographs whose actuator input has a controller (a matched publisher) right now."""
+        return [i for i, sub in enumerate(self._subs) if sub.get_publisher_count() > 0]
+
+    def _check_lockstep_start(self, now: float) -> bool:
+        """Before the first step: wait until a controller is connected both ways (or the start timeout)."""
+        ready = [i for i in self._controlled() if self._pubs[i][m.CONTACT_FORCE].get_subscription_count() > 0]
+        everyone = len(ready) == len(self._pubs)
+        if ready and self._lockstep_connected_at is None:
+            self._lockstep_connected_at = now
+        settled = self._lockstep_connected_at is not None and now - self._lockstep_connected_at > LOCKSTEP_SETTLE_S
+        waited = now - self._started_wall_s
+        if not (everyone or settled):
+            if waited <= self.p['lockstep_start_timeout_s']:
+                self._warn('lockstep_start', 'lockstep: waiting for a controller on '
+                           + ', '.join(self._actuator_topics))
+                return False
+            self.get_logger().warning(f'lockstep: no controller connected after {waited:.1f} s: starting anyway')
+        self._lockstep_starting = False
+        self._lockstep_first_wait = True
+        self._pacer.restart(now)
+        self._rtf.start(now)
+        return True
+
+    def _begin_lockstep_wait(self, t_ns: int) -> None:
+        now = self._now_s()
+        if self._gate.begin(t_ns, now, self._controlled()):
+            self._last_republish_s = now
+
+    def _check_lockstep_wait(self, now: float) -> None:
+        gate = self._gate
+        if self._lockstep_first_wait:
+            # The first answer may have been lost while DDS was matching endpoints: send the state again (not
+            # recorded; the example controller answers a repeated stamp with the same command, stateless).
+            if gate.timed_out(now, self.p['lockstep_start_timeout_s']):
+                self._lockstep_first_wait = False
+                self.get_logger().warning('lockstep: no answer to the first state: going on without')
+            elif now - self._last_republish_s > LOCKSTEP_REPUBLISH_S:
+                for pub, msg in self._last_control_msgs:
+                    pub.publish(msg)
+                gate.counters.republished += 1
+                self._last_republish_s = now
+            return
+        if gate.timed_out(now):
+            self._warn('lockstep_timeout', f'lockstep: no command for t = {self.sim.time_s:.6f} s within '
+                       f'{gate.timeout_s:g} s: using the held command ({gate.counters.timeouts} timeouts so far)')
+
+    # ==========================================================================================================
+    # commands
+    # ==========================================================================================================
+    def _on_command(self, i: int, msg: WrenchStamped) -> None:
+        sim_s = self.sim.time_s
+        stamp_ns = m.stamp_to_ns(msg.header.stamp)
+        if self._recording is not None and self._recording.active:
+            self._recording.write(self._actuator_topics[i], msg, m.sim_time_ns(sim_s), stamp_ns)
+        act = self._actuators[i]
+        if self._gate is not None:
+            if not self._gate.offer(i, stamp_ns):
+                act.note_ignored()
+                return
+            status = act.receive(msg.wrench.force.z, sim_s)
+            if self._gate.answered(self._now_s()):
+                self._lockstep_first_wait = False
+                self._advance(self._now_s())
+        else:
+            status = act.receive(msg.wrench.force.z, sim_s)
+        if status == REJECTED:
+            self._warn(f'reject{i}', f'{self.sim.pantograph_names[i]}: non-finite actuator command rejected '
+                       f'({act.counters.rejected_nonfinite} so far); holding the previous one')
+
+    # ==========================================================================================================
+    # services
+    # ==========================================================================================================
+    def _on_reset(self, request, response):
+        error = self._restart('reset')
+        response.success = error is None
+        response.message = f'reset to t = 0' if error is None else f'reset failed: {error}'
+        return response
+
+    def _on_pause(self, request, response):
+        now = self._now_s()
+        if request.data:
+            if not self._paused:
+                self._paused = True
+                self._rtf.pause(now)
+            response.message = f'paused at t = {self.sim.time_s:.6f} s'
+        else:
+            if self._paused:
+                self._paused = False
+                self._pacer.restart(now)
+                if not self._finished and not self._lockstep_starting:
+                    self._rtf.resume(now)
+            response.message = f'running from t = {self.sim.time_s:.6f} s'
+        response.success = True
+        return response
+
+    def _on_step(self, request, response):
+        if not self._paused:
+            response.success = False
+            response.message = 'not paused: pause first (service pause, data: true), then step'
+            return response
+        if self._finished:
+            response.success = False
+            response.message = 'the single run is finished: call reset to start again'
+            return response
+        if self._gate is not None:
+            self._gate.cancel()          # a manual step uses the held commands
+            self._lockstep_starting = False
+        self._step_once(force_publish=True)
+        self._rtf.update(self._now_s(), self.sim.dt)
+        response.success = True
+        response.message = f'stepped to t = {self.sim.time_s:.6f} s'
+        return response
+
+    # ==========================================================================================================
+    # parameters
+    # ==========================================================================================================
+    def _validate_parameters(self, params) -> SetParametersResult:
+        values = {p.name: p.value for p in params}
+        reason = check_values(SIM_PARAMETERS, values)
+        if reason is None and 'speed_kmh' in values:
+            try:
+                self._cfg.validate_speed(float(values['speed_kmh']))
+            except ValueError as exc:
+                reason = f'speed_kmh: {exc}'
+        if reason is None and 'config_file' in values:
+            try:
+                self._candidate_cfg = _load_config(values['config_file'])
+            except StartupError as exc:
+                reason = f'config_file: {exc}'
+        if reason is not None:
+            self.get_logger().warning(f'parameter change refused: {reason}')
+            return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params) -> None:
+        now = self._now_s()
+        for param in params:
+            name, value = param.name, param.value
+            if name not in SIM_PARAMETERS:
+                continue
+            self.p[name] = value
+            spec = SIM_PARAMETERS[name]
+            if spec.applies != LIVE:
+                if name == 'config_file':
+                    self._pending_cfg = self._candidate_cfg
+                self.get_logger().info(f'{name} = {value!r}: takes effect at the next reset')
+                continue
+            if name == 'speed_kmh':
+                try:
+                    self.sim.set_speed(float(value))
+                except ValueError as exc:   # validated above; the core has the last word
+                    self.get_logger().error(f'speed_kmh {value}: {exc}')
+                    continue
+            elif name == 'real_time_factor':
+                self._pacer.set_rtf(value, now)
+            elif name in ('publish_rate_hz', 'profile_rate_hz'):
+                self._update_rates()
+            elif name == 'diagnostics_rate_hz':
+                self._diag_timer.cancel()
+                self.destroy_timer(self._diag_timer)
+                self._diag_timer = self.create_timer(1.0 / value, self._publish_diagnostics, clock=self._steady)
+            elif name == 'actuator_timeout_s':
+                for act in self._actuators:
+                    act.timeout_s = value
+            elif name == 'max_actuator_force_n':
+                for act in self._actuators:
+                    act.max_force_n = value
+            elif name == 'lockstep_timeout_s' and self._gate is not None:
+                self._gate.timeout_s = value
+            self.get_logger().info(f'{name} = {value!r}')
+
+    # ==========================================================================================================
+    # diagnostics and logging
+    # ==========================================================================================================
+    def _warn(self, key: str, text: str) -> None:
+        """Warning at most every WARN_THROTTLE_S per key (wall clock)."""
+        now = self._now_s()
+        if now - self._warned_at.get(key, -math.inf) >= WARN_THROTTLE_S:
+            self._warned_at[key] = now
+            self.get_logger().warning(text)
+
+    def _state_text(self) -> str:
+        if self._finished:
+            return 'finished'
+        if self._paused:
+            return 'paused'
+        if self._lockstep_starting:
+            return 'waiting for a controller (lockstep)'
+        if self._gate is not None and self._gate.waiting:
+            return 'running (lockstep)'
+        return 'running'
+
+    def _publish_diagnostics(self) -> None:
+        now = self._now_s()
+        rtf_req = self.p['real_time_factor']
+        rtf_recent = self._rtf.recent() if self._rtf.running else None
+        overloaded = diag.rtf_overloaded(rtf_req, rtf_recent) and not self._lockstep
+        new_late = self._pacer.late_ticks - self._late_ticks_reported
+        self._late_ticks_reported = self._pacer.late_ticks
+        if overloaded:
+            self._warn('overload', f'overloaded: achieved real-time factor {rtf_recent:.3g} of the requested '
+                       f'{rtf_req:g} ({self._pacer.late_ticks} late ticks, {self._pacer.rebases} schedule '
+                       'rebases so far)')
+        loop = {
+            'state': self._state_text(), 'run_mode': self._run_mode, 'model': self._cfg.name,
+            'sim_time_s': self.sim.time_s, 'steps': self.sim.step_index, 'speed_kmh': self.sim.speed_kmh,
+            'time_step_s': self.sim.dt, 'real_time_factor_requested': rtf_req,
+            'real_time_factor_achieved': rtf_recent, 'real_time_factor_achieved_overall': self._rtf.overall(),
+            'late_ticks': self._pacer.late_ticks, 'late_ticks_since_last_report': new_late,
+            'schedule_rebases': self._pacer.rebases, 'lag_s': self._pacer.lag_s(now),
+            'publish_every_steps': self._publish_every, 'tick_period_s': self._tick_period_s,
+            'lockstep': self._lockstep,
+        }
+        timeouts_recent = 0
+        if self._gate is not None:
+            counters = self._gate.counters.as_dict()
+            loop.update({f'lockstep_{k}': v for k, v in counters.items()})
+            loop['lockstep_control_period_steps'] = self._gate.control_period_steps
+            timeouts_recent = counters['timeouts'] - self._timeouts_reported
+            self._timeouts_reported = counters['timeouts']
+        loop.update(self._recording.stats() if self._recording is not None else {'recording': 'off'})
+        statuses = [diag.loop_status(self.get_name(), loop, overloaded=overloaded,
+                                     lockstep_timeouts_recent=timeouts_recent)]
+        stats = self._final_stats if self._final_stats is not None else self.sim.statistics()
+        res = self._last_res
+        for i, name in enumerate(self.sim.pantograph_names):
+            act = self._actuators[i]
+            values = {'actuator_topic': self._actuator_topics[i]}
+            if res is not None:
+                sample = res.pantographs[i]
+                values.update({'position_m': sample.position_m, 'contact_force_n': sample.contact_force_n,
+                               'in_contact': sample.in_contact, 'on_line': sample.on_line,
+                               'actuator_force_applied_n': sample.actuator_force_n})
+            values.update({'command_held_n': act.held_force_n, 'command_age_s': act.age_s(self.sim.time_s),
+                           'command_stale': act.stale})
+            values.update({f'commands_{k}': v for k, v in act.counters.as_dict().items()})
+            values.update(diag.statistics_values(stats[i] if stats else None))
+            rejects_recent = act.counters.rejected_nonfinite - self._rejects_reported[i]
+            self._rejects_reported[i] = act.counters.rejected_nonfinite
+            statuses.append(diag.pantograph_status(self.get_name(), name, values, stale=act.stale,
+                                                   rejects_recent=rejects_recent))
+        t_ns = m.sim_time_ns(self.sim.time_s)
+        msg = diag.array(m.stamp(t_ns), statuses)
+        self._diag_pub.publish(msg)
+        if self._recording is not None and self._recording.active:
+            self._recording.write(self._diag_pub.topic_name, msg, t_ns)
+
+    # ==========================================================================================================
+    def close(self) -> None:
+        """Finish the recording (SIGINT/SIGTERM, exit): safe to call more than once."""
+        if self._recording is not None:
+            self._close_recording()
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = SimNode()
+    except StartupError as exc:
+        print(f'[sim] error: {exc}', file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        return 2
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        # rclpy's signal handlers (SIGINT and SIGTERM in Jazzy) shut the context down: spin_once then raises
+        # ExternalShutdownException and the finally block still closes the MCAP file.
+        while rclpy.ok() and not node.exit_requested:
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.close()
+        executor.remove_node(node)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return node.exit_code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

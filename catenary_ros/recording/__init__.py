@@ -1,0 +1,1 @@
+"""MCAP recording of catenary_ros runs: writer, loader, recovery, report, CLI commands."""

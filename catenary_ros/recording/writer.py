@@ -1,0 +1,442 @@
+"""Record ROS 2 messages to MCAP files the way rosbag2 (Jazzy, mcap storage) writes them.
+
+Profile 'ros2', schemas 'pkg/msg/Type' with the full `ros2msg` definition, messages as CDR
+(rclpy's serializer), channel metadata `offered_qos_profiles` + `topic_type_hash`, zstd
+chunks, summary with statistics and chunk/message indexes (mcap.writer.Writer does those).
+
+Crash bound: a chunk is closed and handed to the OS (and fsync'ed) when its uncompressed size
+passes `chunk_size_bytes` or when it has been open for `flush_interval_s` of wall time,
+whichever comes first. After a SIGKILL or power loss, only messages of the chunk still open
+are lost (at most ~flush_interval_s of wall time, at most ~chunk_size_bytes of data); the
+rest can be rebuilt into a valid file by catenary_ros.recording.recover.
+
+Cost in the caller: write() serializes the message (so the caller may reuse it) and appends
+a tuple to a queue; a background thread feeds mcap's Writer, compresses and writes chunks.
+"""
+import collections
+import dataclasses
+import os
+import threading
+import time
+from typing import Dict, List, Optional
+
+from mcap.writer import CompressionType, Writer
+from mcap.writer import LIBRARY_IDENTIFIER as _MCAP_LIBRARY
+
+from .msg_definitions import full_definition_text, type_hash, type_name_of
+from .qos import profiles_to_yaml
+
+PROFILE = 'ros2'
+LIBRARY = f'catenary_ros.recording; {_MCAP_LIBRARY}'
+_COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
+                'none': CompressionType.NONE}
+
+
+class RecordingError(RuntimeError):
+    """Recording cannot go on (bad option, file exists, disk error in the writer thread)."""
+
+
+@dataclasses.dataclass
+class RecorderOptions:
+    chunk_size_bytes: int = 1024 * 1024   # uncompressed bytes of messages per chunk (bound)
+    flush_interval_s: float = 1.0         # a chunk open this long (wall time) is closed
+    split_size_bytes: Optional[int] = None     # start a new file once this size is passed
+    split_duration_s: Optional[float] = None   # ... or once this much log time is in it
+    compression: str = 'zstd'             # 'zstd', 'lz4' or 'none'
+    fsync: bool = True                    # fsync each chunk: the bound holds for power loss
+    background: bool = True               # compress and write in a worker thread
+    max_pending_messages: int = 200_000   # write() waits when the worker is this far behind
+
+    def validate(self) -> None:
+        if int(self.chunk_size_bytes) < 1:
+            raise ValueError(f'chunk_size_bytes must be >= 1, got {self.chunk_size_bytes}')
+        if not self.flush_interval_s > 0:
+            raise ValueError(f'flush_interval_s must be > 0, got {self.flush_interval_s}')
+        if self.split_size_bytes is not None and int(self.split_size_bytes) < 1024:
+            raise ValueError(f'split_size_bytes must be >= 1024, got {self.split_size_bytes}')
+        if self.split_duration_s is not None and not self.split_duration_s > 0:
+            raise ValueError(f'split_duration_s must be > 0, got {self.split_duration_s}')
+        if self.compression not in _COMPRESSION:
+            raise ValueError(f'compression must be one of {sorted(_COMPRESSION)}, '
+                             f'got {self.compression!r}')
+        if int(self.max_pending_messages) < 1:
+            raise ValueError('max_pending_messages must be >= 1')
+
+
+def split_path(path: str, index: int) -> str:
+    """Name of the index-th file of a split recording: run.mcap, run_1.mcap, run_2.mcap ..."""
+    if index == 0:
+        return path
+    stem, ext = os.path.splitext(path)
+    return f'{stem}_{index}{ext or ".mcap"}'
+
+
+class _AppendFile:
+    """Unbuffered append-only file for mcap's Writer: every chunk it writes reaches the OS."""
+
+    def __init__(self, path: str):
+        try:
+            self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        except FileExistsError:
+            raise RecordingError(f'{path}: file exists, not overwriting a recording') from None
+        except OSError as exc:
+            raise RecordingError(f'{path}: cannot create: {exc.strerror}') from None
+        self.path = path
+        self.size = 0
+
+    def write(self, data) -> int:
+        view = memoryview(data)
+        while view:
+            done = os.write(self.fd, view)
+            view = view[done:]
+            self.size += done
+        return len(data)
+
+    def tell(self) -> int:
+        return self.size
+
+    def flush(self) -> None:
+        pass
+
+    def sync(self) -> None:
+        os.fsync(self.fd)
+
+    def close(self) -> None:
+        if self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
+
+
+@dataclasses.dataclass
+class _Topic:
+    channel_id: int
+    msg_type: type
+    schema_id: int
+
+
+class McapRecorder:
+    """One recording (one file, or several when split). See the module docstring."""
+
+    def __init__(self, path, options: Optional[RecorderOptions] = None):
+        self.options = options or RecorderOptions()
+        self.options.validate()
+        self._base_path = os.fspath(path)
+        self.paths: List[str] = []
+        self.messages_written = 0          # accepted by write()
+        self.messages_dropped = 0          # write() after close()
+        self._topics: Dict[str, _Topic] = {}
+        self._schemas: Dict[str, int] = {}  # type name -> schema id
+        # Everything that has to be repeated at the start of every split file, in order.
+        self._preamble: list = []
+        self._pending = collections.deque()   # commands for the writer, in order
+        self._error: Optional[BaseException] = None
+        self._closed = False
+        self._closing_inside_call = False
+        self._busy = False                  # inline mode: a writer call is in progress
+        # Writer-side state (only touched by the worker thread, or inline under _busy).
+        self._file: Optional[_AppendFile] = None
+        self._writer: Optional[Writer] = None
+        self._bytes_finished_files = 0
+        self._chunk_opened_at: Optional[float] = None
+        self._synced_size = 0
+        self._file_first_log_ns: Optional[int] = None
+        self._sequence: Dict[int, int] = {}
+        self._open_file(self._base_path)
+        self._stop = threading.Event()
+        self._worker = None
+        if self.options.background:
+            self._worker = threading.Thread(target=self._run, name='mcap-recorder', daemon=True)
+            self._worker.start()
+
+    # ------------------------------------------------------------------ public API
+    @property
+    def path(self) -> str:
+        return self.paths[-1]
+
+    @property
+    def bytes_written(self) -> int:
+        """Bytes handed to the OS so far, all files together."""
+        return self._bytes_finished_files + (self._file.size if self._file else 0)
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def register(self, topic: str, msg_type: type, qos) -> None:
+        """Declare a topic (fully resolved name) before its first write()."""
+        if not isinstance(topic, str) or not topic.startswith('/'):
+            raise ValueError(f'topic must be a fully resolved name like "/contact/force", '
+                             f'got {topic!r}')
+        type_name = type_name_of(msg_type)
+        known = self._topics.get(topic)
+        if known is not None:
+            if known.msg_type is not msg_type:
+                raise ValueError(f'{topic}: already registered with another type')
+            return
+        self._check_open()
+        schema_id = self._schemas.get(type_name)
+        if schema_id is None:
+            text = full_definition_text(type_name).encode('utf-8')
+            schema_id = len(self._schemas) + 1
+            self._schemas[type_name] = schema_id
+            self._submit(('schema', schema_id, type_name, text))
+        metadata = {'offered_qos_profiles': profiles_to_yaml([qos] if qos is not None else []),
+                    'topic_type_hash': type_hash(type_name)}
+        channel_id = len(self._topics) + 1
+        self._topics[topic] = _Topic(channel_id, msg_type, schema_id)
+        self._submit(('channel', channel_id, topic, schema_id, metadata))
+
+    def add_metadata(self, name: str, data: Dict[str, str]) -> None:
+        clean = {str(k): str(v) for k, v in dict(data).items()}
+        self._check_open()
+        self._submit(('metadata', str(name), clean))
+
+    def add_attachment(self, name: str, media_type: str, data: bytes, log_time_ns: int) -> None:
+        self._check_open()
+        self._submit(('attachment', str(name), str(media_type), bytes(data), int(log_time_ns),
+                      time.time_ns()))
+
+    def write(self, topic: str, msg, log_time_ns: int, publish_time_ns: Optional[int] = None):
+        """Record one message (an rclpy message of the registered type, or its CDR bytes)."""
+        if self._closed:
+            self.messages_dropped += 1
+            return
+        if self._error is not None:
+            raise RecordingError(f'{self.path}: recording failed: {self._error}')
+        info = self._topics.get(topic)
+        if info is None:
+            raise KeyError(f'{topic}: not registered with the recorder')
+        if type(msg) is info.msg_type:
+            from rclpy.serialization import serialize_message
+            data = serialize_message(msg)
+        elif isinstance(msg, (bytes, bytearray)):
+            data = bytes(msg)
+        else:
+            raise TypeError(f'{topic}: expected {info.msg_type.__name__} or bytes, '
+                            f'got {type(msg).__name__}')
+        log_time_ns = int(log_time_ns)
+        publish_time_ns = log_time_ns if publish_time_ns is None else int(publish_time_ns)
+        if log_time_ns < 0 or publish_time_ns < 0:
+            raise ValueError(f'{topic}: negative time ({log_time_ns}, {publish_time_ns})')
+        self.messages_written += 1
+        if self._worker is None:
+            self._submit(('message', info.channel_id, log_time_ns, publish_time_ns, data))
+            return
+        self._pending.append(('message', info.channel_id, log_time_ns, publish_time_ns, data))
+        if len(self._pending) > self.options.max_pending_messages:
+            self._wait_for_worker()
+
+    def flush(self) -> None:
+        """Close the open chunk now and hand everything to the OS (and disk, with fsync)."""
+        if self._closed:
+            return
+        done = threading.Event()
+        self._submit(('flush', done))
+        if self._worker is not None:
+            while not done.wait(0.01):
+                if not self._worker.is_alive():
+                    break
+        if self._error is not None:
+            raise RecordingError(f'{self.path}: recording failed: {self._error}')
+
+    def close(self) -> None:
+        """Finish the file (summary, indexes, footer). Idempotent."""
+        if self._closed:
+            return
+        if self._busy:
+            # Called re-entrantly (signal handler during an inline write): finish afterwards.
+            self._closing_inside_call = True
+            return
+        self._closed = True
+        if self._worker is not None:
+            self._stop.set()
+            self._worker.join()
+        else:
+            self._drain()
+        try:
+            if self._writer is not None and self._error is None:
+                self._writer.finish()
+                self._sync(force=True)
+        except Exception as exc:  # pragma: no cover - disk errors
+            self._error = exc
+        finally:
+            self._close_file()
+        if self._error is not None:
+            raise RecordingError(f'{self.path}: recording failed: {self._error}')
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+    # ------------------------------------------------------------------ caller side helpers
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RecordingError(f'{self.path}: recorder is closed')
+        if self._error is not None:
+            raise RecordingError(f'{self.path}: recording failed: {self._error}')
+
+    def _submit(self, command) -> None:
+        self._pending.append(command)
+        if self._worker is None:
+            self._busy = True
+            try:
+                self._drain()
+            finally:
+                self._busy = False
+            if self._closing_inside_call:
+                self._closing_inside_call = False
+                self.close()
+            elif self._error is not None:
+                raise RecordingError(f'{self.path}: recording failed: {self._error}')
+
+    def _wait_for_worker(self) -> None:
+        # Back-pressure without locks (safe if a signal handler calls close() meanwhile).
+        low = self.options.max_pending_messages // 2
+        while len(self._pending) > low and self._worker.is_alive():
+            time.sleep(0.001)
+
+    # ------------------------------------------------------------------ writer side
+    def _run(self) -> None:
+        poll_s = min(0.02, self.options.flush_interval_s / 4)
+        while True:
+            stopping = self._stop.wait(poll_s)
+            self._drain()
+            if self._error is not None:
+                return
+            if stopping and not self._pending:
+                return
+
+    def _drain(self) -> None:
+        pending = self._pending
+        try:
+            while pending and self._error is None:
+                command = pending.popleft()
+                if command[0] == 'message':
+                    self._write_message(*command[1:])
+                else:
+                    self._apply(command)
+            self._flush_if_due()
+        except Exception as exc:  # the caller learns about it at its next write()
+            self._error = exc
+            pending.clear()
+
+    def _apply(self, command) -> None:
+        kind = command[0]
+        if kind == 'flush':
+            self._end_chunk()
+            command[1].set()
+            return
+        self._preamble.append(command)
+        self._apply_preamble(command)
+
+    def _apply_preamble(self, command) -> None:
+        kind, writer = command[0], self._writer
+        if kind == 'schema':
+            _, schema_id, name, text = command
+            got = writer.register_schema(name=name, encoding='ros2msg', data=text)
+            assert got == schema_id, (got, schema_id)
+            self._note_chunk_content()
+        elif kind == 'channel':
+            _, channel_id, topic, schema_id, metadata = command
+            got = writer.register_channel(topic=topic, message_encoding='cdr',
+                                          schema_id=schema_id, metadata=metadata)
+            assert got == channel_id, (got, channel_id)
+            self._note_chunk_content()
+        elif kind == 'metadata':
+            writer.add_metadata(command[1], command[2])
+        elif kind == 'attachment':
+            _, name, media_type, data, log_time, create_time = command
+            writer.add_attachment(create_time=create_time, log_time=log_time, name=name,
+                                  media_type=media_type, data=data)
+
+    def _write_message(self, channel_id, log_time, publish_time, data) -> None:
+        if self._rotate_due(log_time):
+            self._rotate()
+        if self._file_first_log_ns is None:
+            self._file_first_log_ns = log_time
+        sequence = self._sequence.get(channel_id, 0)
+        self._sequence[channel_id] = sequence + 1
+        size_before = self._file.size
+        self._writer.add_message(channel_id=channel_id, log_time=log_time, data=data,
+                                 publish_time=publish_time, sequence=sequence)
+        if self._file.size != size_before:   # mcap closed a full chunk (size bound)
+            self._chunk_opened_at = None
+            self._sync()
+        else:
+            self._note_chunk_content()
+
+    def _note_chunk_content(self) -> None:
+        if self._chunk_opened_at is None:
+            self._chunk_opened_at = time.monotonic()
+
+    def _flush_if_due(self) -> None:
+        opened = self._chunk_opened_at
+        if opened is not None and time.monotonic() - opened >= self.options.flush_interval_s:
+            self._end_chunk()
+
+    def _end_chunk(self) -> None:
+        self._writer.flush()          # finishes the open chunk (no-op if it has no message)
+        self._chunk_opened_at = None
+        self._sync()
+
+    def _sync(self, force: bool = False) -> None:
+        if self._file.size != self._synced_size or force:
+            if self.options.fsync:
+                self._file.sync()
+            self._synced_size = self._file.size
+
+    def _rotate_due(self, log_time: int) -> bool:
+        opts = self.options
+        if opts.split_size_bytes is not None and self._file.size >= opts.split_size_bytes:
+            return True
+        if opts.split_duration_s is not None and self._file_first_log_ns is not None:
+            return log_time - self._file_first_log_ns >= opts.split_duration_s * 1e9
+        return False
+
+    def _rotate(self) -> None:
+        self._writer.finish()
+        self._sync(force=True)
+        self._close_file()
+        self._open_file(split_path(self._base_path, len(self.paths)))
+        for command in self._preamble:
+            self._apply_preamble(command)
+
+    def _open_file(self, path: str) -> None:
+        self._file = _AppendFile(path)
+        self.paths.append(path)
+        self._writer = Writer(self._file, chunk_size=int(self.options.chunk_size_bytes),
+                              compression=_COMPRESSION[self.options.compression])
+        self._writer.start(profile=PROFILE, library=LIBRARY)
+        self._file_first_log_ns = None
+        self._chunk_opened_at = None
+        self._synced_size = 0
+
+    def _close_file(self) -> None:
+        if self._file is not None:
+            self._bytes_finished_files += self._file.size
+            self._file.close()
+            self._file = None
+            self._writer = None
+
+
+def default_recording_name(config_name: str, speed_kmh: float, when: Optional[float] = None) -> str:
+    """Readable file name: 20250101-120000_seed_ktx_300kmh.mcap (local time)."""
+    stamp = time.strftime('%Y%m%d-%H%M%S', time.localtime(time.time() if when is None else when))
+    safe = ''.join(c if c.isalnum() or c in '-_.' else '_' for c in str(config_name)) or 'run'
+    return f'{stamp}_{safe}_{float(speed_kmh):g}kmh.mcap'
+
+
+def unique_recording_path(record_dir, config_name: str, speed_kmh: float,
+                          when: Optional[float] = None) -> str:
+    """A path in record_dir (created) that no existing file has; '-2', '-3' added if needed."""
+    os.makedirs(record_dir, exist_ok=True)
+    name = default_recording_name(config_name, speed_kmh, when)
+    stem, ext = os.path.splitext(name)
+    candidate, n = os.path.join(record_dir, name), 1
+    while os.path.exists(candidate):
+        n += 1
+        candidate = os.path.join(record_dir, f'{stem}-{n}{ext}')
+    return candidate

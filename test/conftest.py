@@ -1,0 +1,218 @@
+"""Shared fixtures: local-only DDS, the colcon-installed package, and running its executables.
+
+No ROS import at module level: the ROS-free core tests (test/test_core_*.py) also run in a venv without rclpy.
+
+Fixtures
+- ``ros_domain_id``    (session) the ROS_DOMAIN_ID of this test run: 10 + pid % 90, or $CATENARY_TEST_DOMAIN_ID.
+- (autouse, session)   os.environ gets that ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, so rclpy used
+                       in-process by tests stays on this machine and off other runs' domains.
+- ``installed_prefix`` (session) Path of the colcon *package* prefix, i.e. ``<install-base>/catenary_ros`` (isolated
+                       layout, colcon's default), holding lib/catenary_ros/<executables>, share/catenary_ros/...,
+                       lib/pythonX.Y/site-packages. It is $CATENARY_INSTALL_PREFIX when set (scripts/test.sh sets it
+                       to the repo's freshly built install/catenary_ros), else a `colcon build` into a pytest tmp dir.
+- ``ros_env``          (function) dict env for subprocesses: AMENT_PREFIX_PATH = installed prefix + venv (sys.prefix),
+                       PYTHONPATH with the installed site-packages, local DDS, unbuffered output.
+- ``start_installed``  (function) factory: start_installed('sim', '--ros-args', '-p', 'x:=1') -> InstalledProcess;
+                       proc.stop() sends SIGINT and returns (exit code, stdout, stderr). Processes still running at the
+                       end of the test are stopped (SIGINT, then SIGKILL) so none outlive it.
+- ``wait_until``       (function) wait_until(predicate, timeout_s, what) polls instead of sleeping a fixed time.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import sysconfig
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = 'catenary_ros'
+EXECUTABLES = ('catenary', 'sim', 'controller', 'replay')
+# Domain of this run, fixed for the whole session. A ROS_DOMAIN_ID inherited from the shell is deliberately ignored:
+# it may be the user's robot network. 10..99 keeps clear of 0 (the default everyone uses).
+_DOMAIN_ID = int(os.environ.get('CATENARY_TEST_DOMAIN_ID', 10 + os.getpid() % 90))
+
+
+def local_dds_env(env: dict[str, str], domain_id: int = _DOMAIN_ID) -> dict[str, str]:
+    """Make `env` (modified in place and returned) keep DDS discovery on localhost, on this run's domain."""
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    # Deprecated in Jazzy; if both are set rcl warns and the old one may win.
+    env.pop('ROS_LOCALHOST_ONLY', None)
+    return env
+
+
+def pytest_configure(config):
+    # As early as possible: before any test module imports rclpy (rcl reads these at rclpy.init()).
+    local_dds_env(os.environ)
+
+
+@pytest.fixture(scope='session', autouse=True)
+def _local_dds_session():
+    """Keep in-process rclpy local for the whole session (again here, in case a plugin changed os.environ)."""
+    local_dds_env(os.environ)
+    yield
+
+
+@pytest.fixture(scope='session')
+def ros_domain_id() -> int:
+    return _DOMAIN_ID
+
+
+def _site_packages(prefix: Path) -> Path:
+    """Where colcon's ament_python build puts the package's modules inside an install prefix."""
+    return prefix / 'lib' / f'python{sys.version_info.major}.{sys.version_info.minor}' / 'site-packages'
+
+
+def _colcon_executable() -> list[str]:
+    # The colcon of this interpreter's environment (the venv), so the build uses this Python too.
+    candidate = Path(sysconfig.get_path('scripts')) / 'colcon'
+    return [str(candidate) if candidate.exists() else (shutil.which('colcon') or 'colcon')]
+
+
+def _check_prefix(prefix: Path) -> Path:
+    missing = [p for p in (prefix / 'lib' / PACKAGE, prefix / 'share' / PACKAGE) if not p.is_dir()]
+    if missing:
+        pytest.fail(f'{prefix} is not an install prefix of {PACKAGE}: missing {", ".join(map(str, missing))}',
+                    pytrace=False)
+    return prefix
+
+
+@pytest.fixture(scope='session')
+def installed_prefix(tmp_path_factory) -> Path:
+    """Path of the colcon package prefix <install-base>/catenary_ros (see module docstring)."""
+    preset = os.environ.get('CATENARY_INSTALL_PREFIX')
+    if preset:
+        return _check_prefix(Path(preset).resolve())
+    base = tmp_path_factory.mktemp('colcon')
+    cmd = _colcon_executable() + [
+        '--log-base', str(base / 'log'), 'build',
+        '--paths', str(REPO_ROOT),
+        '--build-base', str(base / 'build'),
+        '--install-base', str(base / 'install'),
+    ]
+    env = dict(os.environ)
+    # Building needs no ament prefix; an unrelated one only makes colcon-ros warn.
+    env.pop('AMENT_PREFIX_PATH', None)
+    try:
+        result = subprocess.run(cmd, cwd=base, env=env, capture_output=True, text=True, timeout=600)
+    except FileNotFoundError as exc:
+        pytest.fail(f'colcon not found ({exc}); install requirements.txt (scripts/setup_env.sh)', pytrace=False)
+    if result.returncode != 0:
+        pytest.fail(f'colcon build failed (exit {result.returncode}):\n{result.stdout[-4000:]}\n{result.stderr[-4000:]}',
+                    pytrace=False)
+    return _check_prefix(base / 'install' / PACKAGE)
+
+
+@pytest.fixture
+def ros_env(installed_prefix: Path) -> dict[str, str]:
+    """Environment for subprocesses running the installed package (what `source install/setup.bash` would give)."""
+    env = dict(os.environ)
+    ament = [str(installed_prefix), sys.prefix]
+    ament += [p for p in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p and p not in ament]
+    env['AMENT_PREFIX_PATH'] = os.pathsep.join(ament)
+    python_path = [str(_site_packages(installed_prefix))]
+    python_path += [p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p and p not in python_path]
+    env['PYTHONPATH'] = os.pathsep.join(python_path)
+    env['PATH'] = os.pathsep.join([str(Path(sysconfig.get_path('scripts'))), env.get('PATH', '')])
+    env['PYTHONUNBUFFERED'] = '1'            # logs reach the files while the process runs
+    env['RCUTILS_COLORIZED_OUTPUT'] = '0'    # plain text to match on
+    return local_dds_env(env)
+
+
+class InstalledProcess:
+    """One running installed executable; output goes to files (a full pipe would block the process)."""
+
+    def __init__(self, argv: list[str], env: dict[str, str], cwd: Path, log_dir: Path):
+        self.argv = argv
+        self.name = Path(argv[0]).name
+        log_dir.mkdir(parents=True, exist_ok=True)
+        self._out_path = Path(tempfile.mkstemp(prefix=f'{self.name}-', suffix='.stdout', dir=log_dir)[1])
+        self._err_path = self._out_path.with_suffix('.stderr')
+        self._out = self._out_path.open('w')
+        self._err = self._err_path.open('w')
+        # Own session: a Ctrl-C on pytest is not delivered twice; stop() below is what ends it.
+        self.popen = subprocess.Popen(argv, env=env, cwd=cwd, stdout=self._out, stderr=self._err,
+                                      stdin=subprocess.DEVNULL, start_new_session=True)
+        self.result: tuple[int, str, str] | None = None
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
+
+    def poll(self) -> int | None:
+        return self.popen.poll()
+
+    def stdout(self) -> str:
+        """Output so far (also while running)."""
+        return self._out_path.read_text(errors='replace')
+
+    def stderr(self) -> str:
+        return self._err_path.read_text(errors='replace')
+
+    def _finish(self) -> tuple[int, str, str]:
+        if self.result is None:
+            self._out.close()
+            self._err.close()
+            self.result = (self.popen.returncode, self.stdout(), self.stderr())
+        return self.result
+
+    def wait(self, timeout_s: float) -> tuple[int, str, str]:
+        """Wait for the process to exit by itself; raises subprocess.TimeoutExpired (process left running)."""
+        self.popen.wait(timeout=timeout_s)
+        return self._finish()
+
+    def stop(self, timeout_s: float = 15.0) -> tuple[int, str, str]:
+        """SIGINT (as Ctrl-C in `ros2 run`), wait; SIGKILL if it does not exit in time (exit code then -9)."""
+        if self.popen.poll() is None:
+            self.popen.send_signal(signal.SIGINT)
+            try:
+                self.popen.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+                self.popen.wait(timeout=10)
+        return self._finish()
+
+
+@pytest.fixture
+def start_installed(installed_prefix: Path, ros_env: dict[str, str], tmp_path: Path):
+    """Factory: start_installed(executable, *args, env=None, cwd=None) -> InstalledProcess."""
+    started: list[InstalledProcess] = []
+
+    def start(executable: str, *args: str, env: dict[str, str] | None = None,
+              cwd: Path | None = None) -> InstalledProcess:
+        path = installed_prefix / 'lib' / PACKAGE / executable
+        if not os.access(path, os.X_OK):
+            pytest.fail(f'no executable {path}', pytrace=False)
+        full_env = dict(ros_env)
+        full_env.update(env or {})
+        proc = InstalledProcess([str(path), *args], full_env, cwd or tmp_path, tmp_path / 'proc-logs')
+        started.append(proc)
+        return proc
+
+    yield start
+    for proc in started:
+        proc.stop(timeout_s=10.0)
+
+
+def _wait_until(predicate, timeout_s: float, what: str = 'condition', interval_s: float = 0.02):
+    """Poll predicate() until it returns a truthy value (returned) or fail the test after timeout_s."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() >= deadline:
+            pytest.fail(f'timed out after {timeout_s} s waiting for {what}', pytrace=False)
+        time.sleep(interval_s)
+
+
+@pytest.fixture
+def wait_until():
+    return _wait_until

@@ -1,0 +1,144 @@
+"""Sample messages of the sim node's types, and helpers to write/compare them (recording tests)."""
+import math
+from typing import List, Tuple
+
+import numpy as np
+
+NS = 1_000_000_000
+
+
+def qos(depth=100):
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def stamp(time_ns):
+    from builtin_interfaces.msg import Time
+    return Time(sec=time_ns // NS, nanosec=time_ns % NS)
+
+
+def topic_types():
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PointStamped, WrenchStamped
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Bool
+    from visualization_msgs.msg import MarkerArray
+    return {
+        '/contact/force': WrenchStamped,
+        '/pantograph/joint_states': JointState,
+        '/pantograph/panhead_height': PointStamped,
+        '/catenary/uplift': PointStamped,
+        '/contact/in_contact': Bool,
+        '/catenary/wire_profile': MarkerArray,
+        '/diagnostics': DiagnosticArray,
+        '/clock': Clock,
+    }
+
+
+def make_message(topic: str, k: int, time_ns: int):
+    """A message for step k with values that differ per step and per field."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from geometry_msgs.msg import Point, PointStamped, WrenchStamped
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Bool, ColorRGBA, Header
+    from visualization_msgs.msg import Marker, MarkerArray
+    t = stamp(time_ns)
+    if topic == '/contact/force':
+        m = WrenchStamped()
+        m.header.stamp, m.header.frame_id = t, 'pantograph'
+        m.wrench.force.z = 150.0 + 40.0 * math.sin(0.01 * k) + k * 1e-6
+        m.wrench.torque.x = -k * 0.5
+        return m
+    if topic == '/pantograph/joint_states':
+        return JointState(header=Header(stamp=t, frame_id='pantograph'),
+                          name=['frame', 'plunger', 'panhead'],
+                          position=[0.01 * k, -0.002 * k, 1e-3 * math.cos(k)],
+                          velocity=[0.1, 0.2 + k, -0.3], effort=[float(k % 7), 0.0, 0.0])
+    if topic in ('/pantograph/panhead_height', '/catenary/uplift'):
+        m = PointStamped()
+        m.header.stamp, m.header.frame_id = t, 'catenary'
+        m.point.x = k * 83.33e-3
+        m.point.z = (0.05 if topic == '/catenary/uplift' else -0.01) * math.sin(0.002 * k)
+        return m
+    if topic == '/contact/in_contact':
+        return Bool(data=(k % 5) != 0)
+    if topic == '/catenary/wire_profile':
+        xs = np.linspace(0.0, 63.0, 20 + k % 3)
+        line = Marker(ns='contact_wire', id=1, type=Marker.LINE_STRIP, action=Marker.ADD)
+        line.header.stamp, line.header.frame_id = t, 'catenary'
+        line.pose.orientation.w = 1.0
+        line.scale.x = 0.02
+        line.color = ColorRGBA(r=1.0, g=0.5, b=0.0, a=1.0)
+        line.points = [Point(x=float(x), y=0.0, z=5.08 + 0.001 * k * float(x)) for x in xs]
+        drop = Marker(ns='droppers', id=2, type=Marker.LINE_LIST, action=Marker.ADD)
+        drop.header.stamp, drop.header.frame_id = t, 'catenary'
+        drop.points = [Point(x=4.5, z=6.48), Point(x=4.5, z=5.08 + 1e-4 * k)]
+        return MarkerArray(markers=[line, drop])
+    if topic == '/diagnostics':
+        m = DiagnosticArray()
+        m.header.stamp = t
+        m.status = [DiagnosticStatus(level=DiagnosticStatus.OK, name='sim: timing',
+                                     message='ok', hardware_id='catenary_ros',
+                                     values=[KeyValue(key='real_time_factor', value=f'{1 + k * 1e-3:.6f}'),
+                                             KeyValue(key='note', value='text')])]
+        return m
+    if topic == '/clock':
+        return Clock(clock=t)
+    raise KeyError(topic)
+
+
+def rates(fast_every=1, profile_every=50, diag_every=1000):
+    """How often (in steps) each topic is published, as the node does (fast topics every step)."""
+    every = {t: fast_every for t in topic_types()}
+    every['/catenary/wire_profile'] = profile_every
+    every['/diagnostics'] = diag_every
+    return every
+
+
+def write_sample(recorder, steps: int, dt_ns: int = 1_000_000, every=None,
+                 t0_ns: int = 0) -> List[Tuple[str, int, int, object]]:
+    """Register all topics and write `steps` steps; returns [(topic, log_ns, pub_ns, msg)]."""
+    every = every or rates()
+    types = topic_types()
+    for topic, cls in types.items():
+        recorder.register(topic, cls, qos(10 if topic in ('/diagnostics', '/catenary/wire_profile')
+                                          else 100))
+    written = []
+    for k in range(steps):
+        time_ns = t0_ns + k * dt_ns
+        for topic in types:
+            if k % every[topic]:
+                continue
+            msg = make_message(topic, k, time_ns)
+            publish_ns = time_ns + 17 if topic == '/contact/in_contact' else time_ns
+            recorder.write(topic, msg, time_ns, publish_ns)
+            written.append((topic, time_ns, publish_ns, msg))
+    return written
+
+
+def _plain(value):
+    if hasattr(value, 'tolist') and not isinstance(value, (str, bytes)):
+        return value.tolist()
+    if isinstance(value, (bytes, bytearray)):   # rclpy: byte fields are 1-byte bytes
+        return value[0] if len(value) == 1 else list(value)
+    return value
+
+
+def assert_same(expected, actual, where='msg'):
+    """Field-by-field equality of an rclpy message with a decoded one (mcap_ros2 or rosbags)."""
+    fields = getattr(type(expected), 'get_fields_and_field_types', None)
+    if fields is None:
+        exp, act = _plain(expected), _plain(actual)
+        if isinstance(exp, (list, tuple)):
+            act = list(act)
+            assert len(exp) == len(act), f'{where}: length {len(act)} != {len(exp)}'
+            for i, (e, a) in enumerate(zip(exp, act)):
+                assert_same(e, a, f'{where}[{i}]')
+            return
+        assert exp == act, f'{where}: {act!r} != {exp!r}'
+        return
+    for name in fields():
+        assert_same(getattr(expected, name), getattr(actual, name), f'{where}.{name}')

@@ -1,0 +1,259 @@
+"""Unit tests of the sim node's pure logic: actuator commands, pacing, parameters, lockstep, control law, naming.
+
+No ROS processes here (the process-level tests are test_node_sim.py and test_node_lockstep.py).
+"""
+import math
+from datetime import datetime, timezone
+
+import pytest
+
+from catenary_ros.nodes.actuator import ACCEPTED, CLIPPED, REJECTED, ActuatorInput
+from catenary_ros.nodes.control import ContactForceController, ControllerGains
+from catenary_ros.nodes.lockstep import LockstepGate
+from catenary_ros.nodes.pacing import UNLIMITED, Pacer, RtfMeter
+from catenary_ros.nodes.parameters import (SIM_PARAMETERS, ParamSpec, check_values, publish_every_steps)
+from catenary_ros.nodes.recording_session import file_name, flatten
+
+
+# ---------------------------------------------------------------------------------------------- actuator
+def test_zero_order_hold_until_stale_then_zero_and_counted_once():
+    act = ActuatorInput(timeout_s=0.1, max_force_n=500.0)
+    assert act.force_for_step(0.0) == (0.0, False)          # no command yet
+    assert act.receive(50.0, sim_time_s=1.0) == ACCEPTED
+    assert act.force_for_step(1.0) == (50.0, False)
+    assert act.force_for_step(1.1) == (50.0, False)          # exactly the timeout: still fresh
+    assert act.force_for_step(1.1001) == (0.0, True)         # older than the timeout: stale, reported once
+    assert act.force_for_step(1.2) == (0.0, False)
+    assert act.counters.stale_events == 1
+    assert act.stale
+    act.receive(20.0, sim_time_s=1.3)                        # a new command revives it
+    assert act.force_for_step(1.3) == (20.0, False)
+    assert not act.stale
+
+
+def test_timeout_zero_holds_forever():
+    act = ActuatorInput(timeout_s=0.0, max_force_n=500.0)
+    act.receive(-30.0, 0.0)
+    assert act.force_for_step(1e6) == (-30.0, False)
+
+
+@pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf])
+def test_non_finite_rejected_counted_and_previous_held(bad):
+    act = ActuatorInput(timeout_s=1.0, max_force_n=500.0)
+    act.receive(40.0, 0.0)
+    assert act.receive(bad, 0.01) == REJECTED
+    assert act.counters.rejected_nonfinite == 1
+    assert act.counters.received == 2
+    assert act.force_for_step(0.02) == (40.0, False)
+    assert act.age_s(0.02) == pytest.approx(0.02)            # the rejected one did not renew the hold
+
+
+def test_clipping_both_signs_counted():
+    act = ActuatorInput(timeout_s=1.0, max_force_n=100.0)
+    assert act.receive(250.0, 0.0) == CLIPPED
+    assert act.force_for_step(0.0)[0] == 100.0
+    assert act.receive(-1e9, 0.0) == CLIPPED
+    assert act.force_for_step(0.0)[0] == -100.0
+    assert act.receive(100.0, 0.0) == ACCEPTED               # the limit itself is not clipped
+    assert act.counters.clipped == 2
+
+
+def test_limits_changed_at_runtime_apply_to_the_next_command():
+    act = ActuatorInput(timeout_s=1.0, max_force_n=100.0)
+    act.receive(80.0, 0.0)
+    act.max_force_n = 50.0
+    assert act.force_for_step(0.0)[0] == 80.0                # held command kept as received
+    assert act.receive(80.0, 0.0) == CLIPPED
+    assert act.force_for_step(0.0)[0] == 50.0
+
+
+def test_clear_forgets_command_but_keeps_counters():
+    act = ActuatorInput(timeout_s=1.0, max_force_n=100.0)
+    act.receive(math.nan, 0.0)
+    act.receive(10.0, 0.0)
+    act.clear()
+    assert act.force_for_step(0.0) == (0.0, False)
+    assert act.counters.rejected_nonfinite == 1
+
+
+# ---------------------------------------------------------------------------------------------- pacing
+def test_pacer_runs_rtf_times_wall_time_in_whole_steps():
+    pacer = Pacer(dt_s=0.001, real_time_factor=1.0, late_after_s=0.002)
+    pacer.restart(100.0)
+    assert pacer.steps_due(100.0) == 0
+    assert pacer.steps_due(100.0025) == 2
+    pacer.tick_done(2, 100.0025)
+    assert pacer.steps_due(100.005) == 3
+    pacer.tick_done(3, 100.005)
+    assert pacer.late_ticks == 0
+    half = Pacer(dt_s=0.001, real_time_factor=0.5, late_after_s=0.002)
+    half.restart(0.0)
+    assert half.steps_due(0.010) == 5                        # 10 ms wall at 0.5 -> 5 ms simulated
+
+
+def test_pacer_counts_late_ticks_and_rebases_instead_of_drifting():
+    pacer = Pacer(dt_s=0.001, real_time_factor=1.0, late_after_s=0.002, max_lag_s=0.1)
+    pacer.restart(0.0)
+    # the machine manages 1 step per 2 ms of wall time: every tick ends further behind
+    now, ran = 0.0, 0
+    for _ in range(300):
+        now += 0.002
+        due = pacer.steps_due(now)
+        assert due >= 1
+        pacer.tick_done(1, now)
+        ran += 1
+    assert pacer.late_ticks > 0
+    assert pacer.rebases >= 1                                # backlog dropped, not carried forever
+    assert pacer.lag_s(now) <= 0.1 + 1e-9
+    assert pacer.steps_due(now) < 0.1 / 0.001 + 2            # never asks for more than max_lag of catch-up
+
+
+def test_pacer_no_late_tick_when_stopped_by_protocol():
+    pacer = Pacer(dt_s=0.001, real_time_factor=1.0, late_after_s=0.002)
+    pacer.restart(0.0)
+    pacer.tick_done(0, 0.05, count_late=False)
+    assert pacer.late_ticks == 0
+
+
+def test_pacer_as_fast_as_possible():
+    pacer = Pacer(dt_s=0.001, real_time_factor=0.0, late_after_s=0.002)
+    assert pacer.steps_due(5.0) == UNLIMITED
+    assert pacer.tick_done(10, 5.0) is False
+    assert pacer.lag_s(5.0) == 0.0
+
+
+def test_rtf_meter_overall_recent_and_pause_excluded():
+    meter = RtfMeter(window_s=1.0)
+    meter.start(0.0)
+    for i in range(1, 11):                     # 10 s wall at factor 0.5
+        meter.update(float(i), 0.5)
+    assert meter.overall() == pytest.approx(0.5)
+    meter.pause(10.0)
+    meter.update(50.0, 0.001)                  # a single step while paused: no wall time counted
+    meter.resume(50.0)
+    for i in range(51, 54):                    # then 3 s at factor 2
+        meter.update(float(i), 2.0)
+    assert meter.recent() == pytest.approx(2.0)
+    assert meter.overall() == pytest.approx((5.0 + 0.001 + 6.0) / 13.0)
+
+
+# ---------------------------------------------------------------------------------------------- parameters
+def test_parameter_ranges_and_reasons():
+    assert check_values(SIM_PARAMETERS, {'speed_kmh': 300.0, 'run_mode': 'loop'}) is None
+    assert 'speed_kmh' in check_values(SIM_PARAMETERS, {'speed_kmh': 0.0})
+    assert 'must be >' in check_values(SIM_PARAMETERS, {'speed_kmh': -5.0})
+    assert 'one of' in check_values(SIM_PARAMETERS, {'run_mode': 'forever'})
+    assert 'finite' in check_values(SIM_PARAMETERS, {'real_time_factor': math.inf})
+    assert check_values(SIM_PARAMETERS, {'max_actuator_force_n': 0.0}) is not None
+    assert check_values(SIM_PARAMETERS, {'control_period_steps': 0}) is not None
+    assert check_values(SIM_PARAMETERS, {'control_period_steps': 2.0}) is not None   # int wanted
+    assert check_values(SIM_PARAMETERS, {'record': 'yes'}) is not None
+    assert check_values(SIM_PARAMETERS, {'use_sim_time': True}) is None              # not ours
+
+
+def test_param_spec_inclusive_bounds():
+    spec = ParamSpec('x', float, 1.0, 'x', low=0.0, high=10.0)
+    assert spec.check(0.0) is None and spec.check(10.0) is None
+    assert spec.check(10.0001) is not None and spec.check(True) is not None
+
+
+def test_every_sim_parameter_has_a_valid_default_and_description():
+    for name, spec in SIM_PARAMETERS.items():
+        assert spec.description, name
+        if spec.default is not None:
+            assert spec.check(spec.default) is None, name
+
+
+def test_publish_every_steps():
+    assert publish_every_steps(1000.0, 0.001) == 1
+    assert publish_every_steps(5000.0, 0.001) == 1           # capped at every step
+    assert publish_every_steps(20.0, 0.001) == 50
+    assert publish_every_steps(300.0, 0.001) == 3            # rounded
+
+
+# ---------------------------------------------------------------------------------------------- lockstep
+def test_lockstep_gate_waits_for_every_controlled_pantograph_with_the_exact_stamp():
+    gate = LockstepGate(control_period_steps=5, timeout_s=0.5)
+    assert [k for k in range(12) if gate.is_control_step(k)] == [0, 5, 10]
+    assert gate.begin(5_000_000, now_s=1.0, pantographs=[0, 1])
+    assert not gate.offer(0, 4_000_000)                      # an answer to an older state: ignored
+    assert gate.offer(0, 5_000_000)
+    assert not gate.offer(0, 5_000_000)                      # duplicate
+    assert not gate.answered(1.001)
+    assert gate.offer(1, 5_000_000)
+    assert gate.answered(1.002)
+    assert not gate.waiting
+    assert gate.counters.answered == 1 and gate.counters.max_wait_s == pytest.approx(0.002)
+
+
+def test_lockstep_gate_timeout_and_unattended():
+    gate = LockstepGate(control_period_steps=1, timeout_s=0.5)
+    assert not gate.begin(1, 0.0, [])                        # nobody to wait for
+    assert gate.counters.unattended == 1 and not gate.waiting
+    gate.begin(2, 0.0, [0])
+    assert not gate.timed_out(0.5)
+    assert gate.timed_out(0.51)
+    assert gate.counters.timeouts == 1 and not gate.waiting
+    assert not gate.offer(0, 2)                              # late answer after the timeout: ignored
+
+
+# ---------------------------------------------------------------------------------------------- control law
+def _run(controller, forces, dt_ns=1_000_000):
+    return [controller.update((i + 1) * dt_ns, f) for i, f in enumerate(forces)]
+
+
+def test_controller_pushes_up_when_force_low_and_integral_removes_offset():
+    gains = ControllerGains(setpoint_n=100.0, kp=0.5, ki=5.0, kd=0.0, lowpass_hz=0.0, max_force_n=1e6)
+    c = ContactForceController(gains)
+    out = _run(c, [80.0] * 1000)            # 1 s at 20 N below the set-point
+    assert out[0] == pytest.approx(0.5 * 20.0 + 5.0 * 20.0 * 0.0)   # first sample: no dt yet
+    assert out[-1] == pytest.approx(0.5 * 20.0 + 5.0 * 20.0 * 0.999, rel=1e-9)
+    assert all(b >= a for a, b in zip(out, out[1:]))
+
+
+def test_controller_is_deterministic_idempotent_per_stamp_and_resets_on_time_going_back():
+    gains = ControllerGains(setpoint_n=150.0, kp=0.3, ki=3.0, kd=0.001, lowpass_hz=20.0, max_force_n=200.0)
+    forces = [150.0 + 40.0 * math.sin(0.01 * i) for i in range(500)]
+    a, b = ContactForceController(gains), ContactForceController(gains)
+    out_a = _run(a, forces)
+    out_b = []
+    for i, f in enumerate(forces):          # b sees every state twice (a re-sent state)
+        first = b.update((i + 1) * 1_000_000, f)
+        assert b.update((i + 1) * 1_000_000, f + 99.0) == first
+        out_b.append(first)
+    assert out_a == out_b                   # bit-identical
+    again = _run(a, forces)                 # stamps restart at 1 ms: a reset
+    assert a.resets == 1 and again == out_a
+
+
+def test_controller_saturates_without_windup():
+    gains = ControllerGains(setpoint_n=100.0, kp=1.0, ki=50.0, lowpass_hz=0.0, max_force_n=30.0)
+    c = ContactForceController(gains)
+    out = _run(c, [0.0] * 2000)              # contact lost for 2 s: error 100 N, saturated
+    assert max(out) == 30.0
+    recover = [c.update((2001 + i) * 1_000_000, 130.0) for i in range(50)]   # force now 30 N above
+    assert recover[-1] < 0.0                 # quickly pulls down: the integral did not wind up
+
+
+# ---------------------------------------------------------------------------------------------- recording names
+def test_flatten_and_file_name():
+    flat = flatten({'a': {'b': 1, 'c': 'x', 'd': [1, 2]}, 'e': None})
+    assert flat == {'a.b': '1', 'a.c': 'x', 'a.d': '[1, 2]', 'e': 'null'}
+    name = file_name('seed ktx/1', 300.0, datetime(2025, 1, 2, 3, 4, 5, 678000, tzinfo=timezone.utc))
+    assert name == '20250102T030405.678Z_seed_ktx_1_300kmh.mcap'
+
+
+# ---------------------------------------------------------------------------------------------- topic naming
+def test_topic_namespace_per_pantograph_and_stamps():
+    pytest.importorskip('rclpy')
+    from catenary_ros.nodes import messages as m
+    assert m.pantograph_namespace(('pantograph',), 0) == ''
+    assert m.pantograph_namespace(('leading', 'trailing'), 1) == 'trailing/'
+    m.check_pantograph_names(('leading', 'trailing'))
+    with pytest.raises(ValueError):
+        m.check_pantograph_names(('lead ing', 'trailing'))
+    with pytest.raises(ValueError):
+        m.check_pantograph_names(('a', 'a'))
+    t = 7_123_456_789
+    assert m.stamp_to_ns(m.stamp(t)) == t
+    assert m.sim_time_ns(7560 * 0.001) == 7_560_000_000

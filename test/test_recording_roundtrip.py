@@ -1,0 +1,135 @@
+"""McapRecorder files read back by independent readers: mcap + mcap_ros2, and rosbags."""
+import collections
+import re
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+from mcap.reader import make_reader  # noqa: E402
+from mcap_ros2.decoder import DecoderFactory  # noqa: E402
+
+from catenary_ros.recording.qos import profiles_from_yaml  # noqa: E402
+from catenary_ros.recording.writer import McapRecorder, RecorderOptions  # noqa: E402
+from recording_samples import assert_same, topic_types, write_sample  # noqa: E402
+
+STEPS = 300
+
+
+@pytest.fixture(scope='module', params=['background', 'inline'])
+def recording(request, tmp_path_factory):
+    path = tmp_path_factory.mktemp('rt') / 'run.mcap'
+    # small chunks, so the file has several chunks and message indexes to check
+    options = RecorderOptions(chunk_size_bytes=16 * 1024,
+                              background=request.param == 'background')
+    rec = McapRecorder(str(path), options)
+    written = write_sample(rec, STEPS, every={**{t: 1 for t in topic_types()},
+                                              '/catenary/wire_profile': 25, '/diagnostics': 100})
+    rec.close()
+    rec.close()  # idempotent
+    assert rec.messages_written == len(written)
+    assert rec.bytes_written == path.stat().st_size
+    return path, written
+
+
+def test_mcap_reader_with_mcap_ros2_decoder(recording):
+    path, written = recording
+    with open(path, 'rb') as stream:
+        reader = make_reader(stream, validate_crcs=True, decoder_factories=[DecoderFactory()])
+        decoded = list(reader.iter_decoded_messages(log_time_order=True))
+    assert len(decoded) == len(written)
+    # The reader's log-time order keeps file order for equal times: same sequence as written.
+    for (topic, log_ns, pub_ns, msg), (schema, channel, message, value) in zip(written, decoded):
+        assert channel.topic == topic
+        assert (message.log_time, message.publish_time) == (log_ns, pub_ns)
+        assert_same(msg, value, topic)
+
+
+def test_rosbags_anyreader_on_the_bare_file(recording):
+    from rosbags.highlevel import AnyReader
+    path, written = recording
+    expected = collections.defaultdict(list)
+    for topic, log_ns, _pub, msg in written:
+        expected[topic].append((log_ns, msg))
+    got = collections.defaultdict(list)
+    with AnyReader([Path(path)]) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        assert types == {t: f'{c.__module__.split(".")[0]}/msg/{c.__name__}'
+                         for t, c in topic_types().items()}
+        last = -1
+        for connection, timestamp, raw in reader.messages():
+            assert timestamp >= last, 'rosbags must yield messages in time order'
+            last = timestamp
+            got[connection.topic].append((timestamp, reader.deserialize(raw, connection.msgtype)))
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts == {t: len(v) for t, v in expected.items()}
+    for topic, items in expected.items():
+        assert [t for t, _ in got[topic]] == [t for t, _ in items], topic
+        for (_, msg), (_, value) in zip(items, got[topic]):
+            assert_same(msg, value, topic)
+
+
+def test_file_layout_is_what_rosbag2_writes(recording):
+    path, written = recording
+    with open(path, 'rb') as stream:
+        reader = make_reader(stream)
+        header = reader.get_header()
+        summary = reader.get_summary()
+    assert header.profile == 'ros2'
+    stats = summary.statistics
+    assert stats.message_count == len(written)
+    assert stats.message_start_time == min(w[1] for w in written)
+    assert stats.message_end_time == max(w[1] for w in written)
+    assert stats.channel_count == len(topic_types())
+    assert stats.chunk_count == len(summary.chunk_indexes) > 1
+    for index in summary.chunk_indexes:
+        assert index.compression == 'zstd'
+        assert index.message_index_offsets, 'each chunk has message indexes'
+    by_topic = {c.topic: c for c in summary.channels.values()}
+    counts = collections.Counter(w[0] for w in written)
+    for topic, cls in topic_types().items():
+        channel = by_topic[topic]
+        schema = summary.schemas[channel.schema_id]
+        assert schema.name == f'{cls.__module__.split(".")[0]}/msg/{cls.__name__}'
+        assert schema.encoding == 'ros2msg'
+        assert channel.message_encoding == 'cdr'
+        assert stats.channel_message_counts[channel.id] == counts[topic]
+        assert set(channel.metadata) == {'offered_qos_profiles', 'topic_type_hash'}
+        assert re.fullmatch(r'RIHS01_[0-9a-f]{64}', channel.metadata['topic_type_hash'])
+        (profile,) = profiles_from_yaml(channel.metadata['offered_qos_profiles'])
+        assert profile.depth == (10 if topic in ('/diagnostics', '/catenary/wire_profile') else 100)
+        assert profile.reliability.short_key == 'reliable'
+    # one schema per type, shared by the two PointStamped topics
+    assert len(summary.schemas) == len(set(topic_types().values()))
+    assert by_topic['/catenary/uplift'].schema_id == by_topic['/pantograph/panhead_height'].schema_id
+
+
+def test_write_refuses_unregistered_topics_wrong_types_and_negative_times(tmp_path):
+    from std_msgs.msg import Bool, Float64
+    rec = McapRecorder(str(tmp_path / 'x.mcap'), RecorderOptions(background=False))
+    rec.register('/flag', Bool, None)
+    with pytest.raises(KeyError, match='/other'):
+        rec.write('/other', Bool(), 0)
+    with pytest.raises(TypeError, match='Bool'):
+        rec.write('/flag', Float64(), 0)
+    with pytest.raises(ValueError, match='negative'):
+        rec.write('/flag', Bool(), -1)
+    with pytest.raises(ValueError, match='another type'):
+        rec.register('/flag', Float64, None)
+    with pytest.raises(ValueError, match='resolved'):
+        rec.register('flag', Bool, None)
+    rec.write('/flag', Bool(data=True), 5)
+    rec.close()
+    rec.write('/flag', Bool(), 6)      # after close: dropped, not an exception in shutdown paths
+    assert (rec.messages_written, rec.messages_dropped) == (1, 1)
+    with pytest.raises(Exception, match='exists'):
+        McapRecorder(str(tmp_path / 'x.mcap'))
+
+
+def test_bad_options_are_refused(tmp_path):
+    for bad in (dict(chunk_size_bytes=0), dict(flush_interval_s=0), dict(compression='gzip'),
+                dict(split_size_bytes=10), dict(split_duration_s=-1.0)):
+        with pytest.raises(ValueError):
+            McapRecorder(str(tmp_path / 'y.mcap'), RecorderOptions(**bad))
+    assert not (tmp_path / 'y.mcap').exists()
