@@ -59,11 +59,28 @@ def build_node_grid(cfg: ModelConfig, element_length: float) -> tuple[np.ndarray
     return xs, supports, droppers
 
 
+def single_wire_matrices(wire, x: np.ndarray) -> tuple[sp.csr_matrix, sp.csr_matrix, np.ndarray]:
+    """Stiffness, consistent mass and gravity load of one tensioned beam on
+    nodes ``x``, DOFs (w_0, theta_0, w_1, theta_1, ...), no supports."""
+    n = len(x)
+    le = np.diff(x)
+    i = np.arange(n - 1)
+    dofs = np.stack([2 * i, 2 * i + 1, 2 * i + 2, 2 * i + 3], axis=1)
+    k, m = SparseAssembler(2 * n), SparseAssembler(2 * n)
+    k.add_blocks(dofs, np.array([beam.bending_stiffness(wire.bending_stiffness_n_m2, l)
+                                 + beam.tension_stiffness(wire.tension_n, l) for l in le]))
+    m.add_blocks(dofs, np.array([beam.mass_matrix(wire.mass_per_length_kg_m, l) for l in le]))
+    f = np.zeros(2 * n)
+    np.add.at(f, dofs, np.array([beam.uniform_load(-wire.mass_per_length_kg_m * GRAVITY, l) for l in le]))
+    return k.tocsr(), m.tocsr(), f
+
+
 @dataclass(frozen=True)
 class StaticEquilibrium:
     contact_w: np.ndarray      # (n_nodes,) static contact-wire height rel. nominal [m]
     contact_theta: np.ndarray  # (n_nodes,) slope
     messenger_w: np.ndarray    # (n_nodes,) static messenger height rel. nominal contact height [m]
+    messenger_theta: np.ndarray
     dropper_tension_n: np.ndarray
     dropper_length_m: np.ndarray          # stretched (static) length
     dropper_unstretched_length_m: np.ndarray
@@ -218,7 +235,7 @@ class CatenaryModel:
                              f"(dropper length {length[j]:.3f} m): increase encumbrance or messenger tension")
         unstretched = length / (1.0 + tension / drop.axial_stiffness_ea_n)
         stiffness = drop.axial_stiffness_ea_n / unstretched
-        return StaticEquilibrium(contact_w=uc[0::2], contact_theta=uc[1::2], messenger_w=um[0::2],
+        return StaticEquilibrium(contact_w=uc[0::2], contact_theta=uc[1::2], messenger_w=um[0::2], messenger_theta=um[1::2],
                                  dropper_tension_n=tension, dropper_length_m=length,
                                  dropper_unstretched_length_m=unstretched, dropper_stiffness_n_m=stiffness)
 

@@ -107,15 +107,23 @@ class _LocalResponse:
 
 
 class _Element:
-    """What the contact needs of one contact-wire element, computed once."""
-    __slots__ = ("index", "x0", "length", "dofs", "valid", "static", "response")
+    """What the contact needs of one contact-wire element, computed once:
+    its DOFs, static shape, local response G = A^-1 [e_dof...], the block of G
+    on its own DOFs, and d_j . G for the droppers within reach."""
+    __slots__ = ("index", "x0", "length", "dofs", "valid", "static", "response", "self_block",
+                 "near_droppers", "dropper_coupling")
 
-    def __init__(self, index, x0, length, dofs, static, response):
+    def __init__(self, index, x0, length, dofs, static, response, dropper_md, dropper_cd):
         self.index, self.x0, self.length = index, x0, length
         self.valid = dofs >= 0
         self.dofs = dofs[self.valid]
         self.static = static[self.valid]
         self.response = response  # _LocalResponse with one column per valid DOF
+        self.self_block = response.at(self.dofs)
+        start, stop = response.start, response.start + response.values.shape[0]
+        near = np.flatnonzero((dropper_md >= start) & (dropper_md < stop) & (dropper_cd >= start) & (dropper_cd < stop))
+        self.near_droppers = near
+        self.dropper_coupling = response.values[dropper_md[near] - start] - response.values[dropper_cd[near] - start]
 
     def shape(self, x: float) -> np.ndarray:
         xi = min(max((x - self.x0) / self.length, 0.0), 1.0)
@@ -124,6 +132,9 @@ class _Element:
         l = self.length
         n = np.array((1.0 - 3.0 * x2 + 2.0 * x3, l * (xi - 2.0 * x2 + x3), 3.0 * x2 - 2.0 * x3, l * (x3 - x2)))
         return n[self.valid]
+
+    def contains(self, x: float) -> bool:
+        return self.x0 <= x < self.x0 + self.length
 
 
 class _Contact:
@@ -217,6 +228,10 @@ class Simulation:
         self._md, self._cd = m.dropper_messenger_dof, m.dropper_contact_dof
         self._dropper_response = [self._local_response(np.array([a, b]), np.array([1.0, -1.0]))
                                   for a, b in zip(self._md, self._cd)]
+        # D[i, j] = d_i . A^-1 d_j (nonzero only for neighbouring droppers)
+        pairs = np.stack([self._md, self._cd], axis=1)
+        self._dropper_coupling = np.array([[float(np.subtract(*r.at(pair))) for r in self._dropper_response]
+                                           for pair in pairs]) if len(pairs) else np.zeros((0, 0))
         self._dropper_k = m.static.dropper_stiffness_n_m
         self._dropper_t0 = m.static.dropper_tension_n
         self._slack_enabled = cfg.droppers.slack_in_compression
@@ -295,7 +310,7 @@ class Simulation:
                                st.contact_w[index + 1], st.contact_theta[index + 1]])
             valid = dofs[dofs >= 0]
             el = _Element(index, m.x[index], m.element_lengths[index], dofs, static,
-                          self._local_response(valid, np.eye(len(valid))))
+                          self._local_response(valid, np.eye(len(valid))), self._md, self._cd)
             self._elements[index] = el
         return el
 
@@ -401,9 +416,12 @@ class Simulation:
 
     def _contact_points(self, x: np.ndarray) -> list[_Contact]:
         points = []
-        for xk in x:
+        previous = getattr(self, "_contacts", None) or []
+        for k, xk in enumerate(x):
             if self._on_line(xk):
-                el = self._element(self.model.element_of(xk))
+                el = previous[k].element if k < len(previous) and previous[k].on_line else None
+                if el is None or not el.contains(xk):
+                    el = self._element(self.model.element_of(xk))
                 n = el.shape(xk)
                 points.append(_Contact(True, el, n, float(n @ el.static), el.response))
             else:
@@ -509,108 +527,109 @@ class Simulation:
         beta_r = self._rayleigh[1]
         t0 = self._dropper_t0 + beta_r * self._dropper_k * (-it.c1 * self._du + it.c4 * self._dv + it.c5 * self._da)
         kk = self._dropper_kk
+        du_free = u_free[self._md] - u_free[self._cd]
         z0 = np.array([c.static_height for c in contacts])
         w_free = np.array([c.wire(u_free) for c in contacts])
-        g = [None if not c.on_line else _LocalResponse(c.response.start, c.response.values @ c.n)
-             for c in contacts]
-
+        # g_k = A^-1 N_k^T on its window, and d_j . g_k for the droppers within reach
+        g = [None if not c.on_line else c.response.values @ c.n for c in contacts]
+        coupling = np.zeros((n_p, len(kk)))
+        for k, c in enumerate(contacts):
+            if c.on_line:
+                coupling[k, c.element.near_droppers] = c.element.dropper_coupling @ c.n
         prescribed = self.prescribed_force_n is not None
-        if prescribed:
-            in_contact = np.array([c.on_line for c in contacts])
-        else:
-            in_contact = self._contact_force > 0.0
+        on_line = np.array([c.on_line for c in contacts])
+        in_contact = on_line.copy() if prescribed else self._contact_force > 0.0
         slack = self._slack.copy() if self._slack_enabled else self._slack
         for _ in range(MAX_ACTIVE_SET_PASSES):
-            contact, s = self._solve_active(in_contact, slack, g, u_free, head_free, w_free, z0, t0, kk,
-                                            omega, prescribed)
-            u_new = u_free.copy()
-            for k in range(n_p):
-                if contact[k] and g[k] is not None:
-                    g[k].add_to(u_new, omega * contact[k])
-            for j in np.flatnonzero(slack):
-                self._dropper_response[j].add_to(u_new, omega * s[j])
+            contact, s = self._solve_active(in_contact, slack, g, coupling, head_free, w_free, z0, t0, kk,
+                                            du_free, omega, prescribed)
+            du_new = du_free + omega * (coupling.T @ contact)
+            if slack.any():
+                du_new += omega * (self._dropper_coupling[:, slack] @ s[slack])
             if prescribed:
                 new_contact = in_contact
             else:
-                gaps = head_free + self._head_compliance * contact - z0 - np.array([c.wire(u_new) for c in contacts])
+                walls = w_free.copy()
+                for k, c in enumerate(contacts):
+                    if c.on_line:
+                        walls[k] += omega * sum(contact[l] * self._contact_coupling(k, l, g) for l in range(n_p)
+                                                if contact[l])
+                        walls[k] += omega * float(coupling[k, slack] @ s[slack]) if slack.any() else 0.0
+                gaps = head_free + self._head_compliance * contact - z0 - walls
                 new_contact = np.where(in_contact, contact > 0.0, gaps > 0.0)
-            if self._slack_enabled:
-                force = t0 + kk * (u_new[self._md] - u_new[self._cd])
-                new_slack = np.where(slack, s < 0.0, force < 0.0)
-            else:
-                new_slack = slack
+            new_slack = np.where(slack, s < 0.0, t0 + kk * du_new < 0.0) if self._slack_enabled else slack
             if np.array_equal(new_contact, in_contact) and np.array_equal(new_slack, slack):
                 break
             in_contact, slack = new_contact, new_slack
         else:
             self.active_set_failures += 1
+        contact = np.where(in_contact, contact, 0.0)
+        u_new = u_free.copy()
+        for k, c in enumerate(contacts):
+            if contact[k] and c.on_line:
+                start = c.response.start
+                u_new[start:start + g[k].shape[0]] += omega * contact[k] * g[k]
+        for j in np.flatnonzero(slack):
+            self._dropper_response[j].add_to(u_new, omega * s[j])
         self._slack = slack
         self._slack_force = np.where(slack, s, 0.0)
-        return np.where(in_contact, contact, 0.0), u_new
+        return contact, u_new
 
-    def _solve_active(self, in_contact, slack, g, u_free, head_free, w_free, z0, t0, kk, omega, prescribed):
+    def _contact_coupling(self, k: int, l: int, g) -> float:
+        """N_k . g_l: how contact l's force moves the wire under contact k."""
+        ck, cl = self._contacts[k], self._contacts[l]
+        if not (ck.on_line and cl.on_line):
+            return 0.0
+        if k == l:
+            return float(ck.n @ ck.element.self_block @ ck.n)
+        values = _LocalResponse(cl.response.start, g[l]).at(ck.element.dofs)
+        return float(ck.n @ values)
+
+    def _solve_active(self, in_contact, slack, g, coupling, head_free, w_free, z0, t0, kk, du_free, omega,
+                      prescribed):
         """Forces of the active contacts and slack droppers (a small dense solve).
 
         contact k:  P_k (1/kc - c_k) + omega sum_l (N_k . g_l) P_l + omega sum_j (N_k . h_j) s_j
                       = head_free_k - z0_k - N_k . u_free
-        dropper j:  s_j - kk_j omega [sum_l d_j . g_l P_l + sum_i d_j . h_i s_i] = t0_j + kk_j d_j . u_free
+        dropper j:  s_j - kk_j omega [sum_l (d_j . g_l) P_l + sum_i (d_j . h_i) s_i] = t0_j + kk_j d_j . u_free
+        with N_k . h_j = d_j . g_k (A is symmetric).
         """
         n_p = self.n_pantographs
         contact = np.zeros(n_p)
         s = np.zeros(len(kk))
-        contacts = self._contacts
-        ci = [] if prescribed else [k for k in range(n_p) if in_contact[k]]
-        sj = list(np.flatnonzero(slack))
-        known_u, known_w = u_free, w_free
+        sj = np.flatnonzero(slack)
         if prescribed:
             contact[:] = np.where(in_contact, self.prescribed_force_n, 0.0)
-            if sj:
-                known_u = u_free.copy()
-                for k in range(n_p):
-                    if g[k] is not None and contact[k]:
-                        g[k].add_to(known_u, omega * contact[k])
-        size = len(ci) + len(sj)
-        if size == 0:
+            ci = np.zeros(0, dtype=int)
+            known_du = du_free + omega * (coupling.T @ contact)
+        else:
+            ci = np.flatnonzero(in_contact)
+            known_du = du_free
+        nc = len(ci)
+        if nc + len(sj) == 0:
             return contact, s
-        if not sj and len(ci) == 1:  # the common case: one pantograph in contact, no slack dropper
+        kc = self.cfg.contact_stiffness_n_m
+        if nc == 1 and not len(sj):  # the common case: one contact, no slack dropper
             k = ci[0]
-            c = contacts[k]
-            diag = 1.0 / self.cfg.contact_stiffness_n_m - self._head_compliance[k]
-            if c.on_line:
-                diag += omega * float(c.n @ g[k].at(c.element.dofs))
-            contact[k] = (head_free[k] - z0[k] - known_w[k]) / diag
+            diag = 1.0 / kc - self._head_compliance[k] + omega * self._contact_coupling(k, k, g)
+            contact[k] = (head_free[k] - z0[k] - w_free[k]) / diag
             return contact, s
-
-        mat = np.zeros((size, size))
-        rhs = np.zeros(size)
-        md, cd = self._md, self._cd
+        mat = np.zeros((nc + len(sj), nc + len(sj)))
+        rhs = np.zeros(nc + len(sj))
         for r, k in enumerate(ci):
-            c = contacts[k]
-            mat[r, r] += 1.0 / self.cfg.contact_stiffness_n_m - self._head_compliance[k]
-            rhs[r] = head_free[k] - z0[k] - known_w[k]
-            if not c.on_line:
-                continue
+            mat[r, r] = 1.0 / kc - self._head_compliance[k]
             for col, l in enumerate(ci):
-                if g[l] is not None:
-                    mat[r, col] += omega * float(c.n @ g[l].at(c.element.dofs))
-            for col, j in enumerate(sj, start=len(ci)):
-                mat[r, col] += omega * float(c.n @ self._dropper_response[j].at(c.element.dofs))
-        for r, j in enumerate(sj, start=len(ci)):
-            pair = np.array([md[j], cd[j]])
-            mat[r, r] += 1.0
-            rhs[r] = t0[j] + kk[j] * (known_u[md[j]] - known_u[cd[j]])
-            for col, l in enumerate(ci):
-                if g[l] is not None:
-                    vals = g[l].at(pair)
-                    mat[r, col] -= kk[j] * omega * (vals[0] - vals[1])
-            for col, i in enumerate(sj, start=len(ci)):
-                vals = self._dropper_response[i].at(pair)
-                mat[r, col] -= kk[j] * omega * (vals[0] - vals[1])
+                mat[r, col] += omega * self._contact_coupling(k, l, g)
+            rhs[r] = head_free[k] - z0[k] - w_free[k]
+        if len(sj):
+            cks = coupling[np.ix_(ci, sj)]
+            mat[:nc, nc:] = omega * cks
+            mat[nc:, :nc] = -(kk[sj] * omega)[:, None] * cks.T
+            mat[nc:, nc:] = np.eye(len(sj)) - (kk[sj] * omega)[:, None] * self._dropper_coupling[np.ix_(sj, sj)]
+            rhs[nc:] = t0[sj] + kk[sj] * known_du[sj]
         sol = np.linalg.solve(mat, rhs)
-        for r, k in enumerate(ci):
-            contact[k] = sol[r]
-        for r, j in enumerate(sj, start=len(ci)):
-            s[j] = sol[r]
+        contact[ci] = sol[:nc]
+        s[sj] = sol[nc:]
         return contact, s
 
     # ------------------------------------------------------------------ output
@@ -638,6 +657,17 @@ class Simulation:
             row[:, k] = (self.time_s, position, force, uplift, force > 0.0, support_x, s_uplift)
         self._history.append(row)
         return StepResult(self.time_s, self.step_index, tuple(samples))
+
+    def dropper_forces(self) -> np.ndarray:
+        """Tension in every dropper now [N] (0 when slack; never negative when
+        droppers are tension-only)."""
+        beta_r = self._rayleigh[1]
+        linear = self._dropper_t0 + self._dropper_k * (self._du + beta_r * self._dv)
+        return linear - self._slack_force
+
+    @property
+    def slack_droppers(self) -> np.ndarray:
+        return self._slack.copy()
 
     @property
     def pantograph_heights(self) -> np.ndarray:
@@ -684,12 +714,25 @@ class Simulation:
         return tuple(out)
 
     def energy(self) -> float:
-        """Kinetic + elastic energy of the catenary's dynamic displacement (for checks)."""
-        v = self.v if not self.fast else self._velocity_estimate()
-        return 0.5 * float(v @ (self._M @ v)) + 0.5 * float(self.u @ (self._K @ self.u))
+        """Kinetic + elastic energy of the catenary's dynamic displacement
+        (one-step path only: the fast path keeps no velocities)."""
+        if self.fast:
+            raise RuntimeError("velocities are not kept on the fast path; build with fast=False")
+        return 0.5 * float(self.v @ (self._M @ self.v)) + 0.5 * float(self.u @ (self._K @ self.u))
 
-    def _velocity_estimate(self) -> np.ndarray:
-        raise NotImplementedError("velocities are not kept on the fast path; use fast=False")
+    def set_catenary_state(self, u: np.ndarray, v: np.ndarray) -> None:
+        """Start the catenary from a given displacement and velocity, with the
+        consistent acceleration (one-step path, for free-vibration checks)."""
+        if self.fast:
+            raise RuntimeError("set_catenary_state needs fast=False")
+        alpha_r, beta_r = self._rayleigh
+        self.u, self.v = np.array(u, dtype=float), np.array(v, dtype=float)
+        force = -(self._K @ self.u) - alpha_r * (self._M @ self.v) - beta_r * (self._K @ self.v)
+        from scipy.sparse.linalg import spsolve
+        self.a = spsolve(self.model.M.tocsc(), force)
+        self._du = self.u[self._md] - self.u[self._cd]
+        self._dv = self.v[self._md] - self.v[self._cd]
+        self._da = self.a[self._md] - self.a[self._cd]
 
     # ------------------------------------------------------------------ continuous mode
     def _recycle_span_if_due(self) -> None:

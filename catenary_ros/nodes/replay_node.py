@@ -11,6 +11,7 @@ or --loop'ed. Messages are published as the recorded CDR bytes (no decode/encode
                     [--ros-args ...]
 """
 import argparse
+import itertools
 import signal
 import sys
 import threading
@@ -121,10 +122,12 @@ class Player:
         from catenary_ros.recording.loader import iter_raw_messages
         args, info = self.args, self.info
         start_ns = info.start_ns + int(round(args.start_offset * _NS))
-        wall0 = time.monotonic()
         clock_period_ns = int(_NS / args.clock) if args.clock else None
         next_clock_ns = start_ns
-        for raw in iter_raw_messages(info.path, list(self.publishers), info, start_ns):
+        messages = iter_raw_messages(info.path, list(self.publishers), info, start_ns)
+        first = next(messages, None)     # opening the file and the first chunk takes time:
+        wall0 = time.monotonic()         # start the schedule once the first message is ready
+        for raw in itertools.chain([first] if first is not None else [], messages):
             if clock_period_ns is not None:
                 while next_clock_ns <= raw.log_time_ns:
                     if not self._wait_until(wall0 + (next_clock_ns - start_ns) / args.rate / _NS):

@@ -264,7 +264,10 @@ class SimNode(Node):
         done = 0
         deadline = now + TICK_BUDGET_S
         gate = self._gate
+        context = self.context
         while done < due:
+            if not context.ok():       # SIGINT/SIGTERM shut rclpy down meanwhile: publishing would fail
+                break
             self._step_once()
             done += 1
             if self._finished or self.exit_requested or (gate is not None and gate.waiting):
@@ -655,6 +658,11 @@ def main(args=None) -> int:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # A signal can shut the context down in the middle of a callback (e.g. between two publishes of a
+        # tick); that is a normal stop. Anything else is a bug and shows its traceback.
+        if rclpy.ok():
+            raise
     finally:
         node.close()
         executor.remove_node(node)

@@ -146,10 +146,11 @@ def _finite(value):
     return value
 
 
-def compute(rec: Recording, settings: AnalysisSettings) -> List[dict]:
+def compute(rec: Recording, settings: AnalysisSettings,
+            passes: Optional[List[PassData]] = None) -> List[dict]:
     from catenary_ros.core.statistics import contact_statistics
     results = []
-    for data in pantograph_passes(rec):
+    for data in passes if passes is not None else pantograph_passes(rec):
         entry = {'pantograph': data.pantograph, 'pass': data.pass_index,
                  'position_range_m': [float(data.position_m.min()), float(data.position_m.max())]}
         try:
@@ -194,6 +195,14 @@ def markdown_table(results: List[dict]) -> str:
     return '\n'.join(lines) + '\n'
 
 
+def _filtered(data: PassData, cutoff_hz: float):
+    from catenary_ros.core.statistics import lowpass
+    if len(data.time_s) < 16:
+        return None
+    dt = float(np.median(np.diff(data.time_s)))
+    return lowpass(data.force_n, 1.0 / dt, cutoff_hz) if dt > 0 else None
+
+
 def plot_pass(data: PassData, entry: dict, settings: AnalysisSettings, path: str) -> None:
     import matplotlib
     matplotlib.use('Agg')
@@ -203,7 +212,12 @@ def plot_pass(data: PassData, entry: dict, settings: AnalysisSettings, path: str
     for ax in (ax_f, ax_u):
         ax.axvspan(x0, x1, color='0.9', label='analysed window')
         ax.grid(True, alpha=0.3)
-    ax_f.plot(data.position_m, data.force_n, lw=0.6, color='tab:blue', label='contact force')
+    ax_f.plot(data.position_m, data.force_n, lw=0.5, color='tab:blue', alpha=0.5,
+              label='contact force')
+    filtered = _filtered(data, settings.cutoff_hz)
+    if filtered is not None:
+        ax_f.plot(data.position_m, filtered, lw=1.0, color='navy',
+                  label=f'low-pass {settings.cutoff_hz:g} Hz')
     if entry.get('fm_n') is not None:
         ax_f.axhline(entry['fm_n'], color='k', lw=0.8, ls='--', label=f'Fm {entry["fm_n"]:.1f} N')
     ax_f.set_ylabel('contact force [N]')
@@ -230,8 +244,9 @@ def build_report(path, out_dir: Optional[str] = None, window_m=None, cutoff_hz=N
                  plots: bool = True) -> Dict:
     """Compute the statistics of a recording; write PNGs, report.json and report.md."""
     rec = load_recording(path)
+    passes = pantograph_passes(rec)
     settings = analysis_settings(rec, window_m, cutoff_hz)
-    results = compute(rec, settings)
+    results = compute(rec, settings, passes)
     stem = os.path.splitext(os.path.basename(rec.path))[0]
     out_dir = out_dir or os.path.join(os.path.dirname(os.path.abspath(rec.path)), stem + '_report')
     report = {
@@ -248,7 +263,7 @@ def build_report(path, out_dir: Optional[str] = None, window_m=None, cutoff_hz=N
         os.makedirs(out_dir, exist_ok=True)
         if plots:
             several = len({r['pass'] for r in results}) > 1
-            for data, entry in zip(pantograph_passes(rec), results):
+            for data, entry in zip(passes, results):
                 suffix = data.pantograph + (f'_pass{data.pass_index}' if several else '')
                 png = os.path.join(out_dir, f'{stem}_{suffix}.png')
                 plot_pass(data, entry, settings, png)

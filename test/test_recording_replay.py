@@ -1,0 +1,168 @@
+"""The replay node (installed executable) republishes a recording with its original timing."""
+import threading
+
+import numpy as np
+import pytest
+
+pytest.importorskip('rclpy')
+
+from catenary_ros.recording.writer import McapRecorder  # noqa: E402
+from recording_samples import make_message, qos, stamp  # noqa: E402
+
+TOPICS = ('/contact/force', '/catenary/uplift', '/clock')
+TIMING_TOLERANCE_S = 0.005
+
+
+def _recorded_times_ns():
+    """200 Hz for 0.6 s, a 150 ms pause, then 400 Hz for 0.4 s: uneven on purpose."""
+    first = [k * 5_000_000 for k in range(120)]
+    second = [first[-1] + 150_000_000 + k * 2_500_000 for k in range(160)]
+    return first + second
+
+
+@pytest.fixture(scope='module')
+def recording(tmp_path_factory):
+    from geometry_msgs.msg import PointStamped, WrenchStamped
+    from rosgraph_msgs.msg import Clock
+    path = tmp_path_factory.mktemp('replay') / 'run.mcap'
+    rec = McapRecorder(str(path))
+    for topic, cls in zip(TOPICS, (WrenchStamped, PointStamped, Clock)):
+        rec.register(topic, cls, qos(100))
+    sent = {t: [] for t in TOPICS}
+    t0 = 5_000_000_000
+    for k, offset in enumerate(_recorded_times_ns()):
+        time_ns = t0 + offset
+        for topic in TOPICS:
+            msg = make_message(topic, k, time_ns)
+            rec.write(topic, msg, time_ns)
+            sent[topic].append((time_ns, msg))
+    rec.close()
+    return path, sent
+
+
+class Listener:
+    """Subscribes to the topics from this (test) process and stamps arrivals."""
+
+    def __init__(self, topics_types):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('replay_listener', context=self.context)
+        self.received = {t: [] for t in topics_types}; self.src = {}
+        for topic, cls in topics_types.items():
+            self.node.create_subscription(cls, topic, self._callback(topic), qos(100))
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.running = True
+        self.thread.start()
+
+    def _callback(self, topic):
+        # The arrival time is the one the DDS reader of this process stamped on reception
+        # (MessageInfo.received_timestamp): Python's executor may dispatch callbacks a few ms
+        # later when several topics arrive at once, which is not the replay's doing.
+        def on_message(msg, info):
+            self.received[topic].append((info['received_timestamp'] * 1e-9, msg)); self.src.setdefault(topic, []).append(info['source_timestamp']*1e-9)
+        return on_message
+
+    def _spin(self):
+        while self.running and self.context.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self):
+        self.running = False
+        self.thread.join(timeout=5)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+
+def _types(topics):
+    from geometry_msgs.msg import PointStamped, WrenchStamped
+    from rosgraph_msgs.msg import Clock
+    all_types = {'/contact/force': WrenchStamped, '/catenary/uplift': PointStamped, '/clock': Clock}
+    return {t: all_types[t] for t in topics}
+
+
+def _play(start_installed, wait_until, path, topics, *args):
+    listener = Listener(_types(topics))
+    try:
+        proc = start_installed('replay', str(path), '--wait-for-subscribers', *args)
+        code, out, err = proc.wait(timeout_s=20)
+        assert code == 0, err
+        return listener, err
+    except BaseException:
+        listener.close()
+        raise
+
+
+def _check_timing(arrivals, recorded_ns, rate=1.0):
+    recv = np.array([a for a, _ in arrivals])
+    log = np.array(recorded_ns, dtype=float) * 1e-9 / rate
+    step_error = np.abs(np.diff(recv) - np.diff(log))
+    assert step_error.max() <= TIMING_TOLERANCE_S, \
+        f'inter-message timing off by {step_error.max() * 1e3:.2f} ms (limit 5 ms)'
+    drift = (recv - recv[0]) - (log - log[0])
+    assert np.abs(drift - np.median(drift)).max() <= TIMING_TOLERANCE_S, \
+        f'playback drifts by {np.abs(drift - np.median(drift)).max() * 1e3:.2f} ms'
+
+
+def test_replay_reproduces_sequence_and_timing(recording, start_installed, wait_until):
+    from catenary_ros.recording.loader import message_class  # noqa: F401 (types installed)
+    path, sent = recording
+    listener, log = _play(start_installed, wait_until, path, TOPICS)
+    try:
+        wait_until(lambda: all(len(listener.received[t]) >= len(sent[t]) for t in TOPICS), 5,
+                   'all replayed messages')
+        for topic in TOPICS:
+            got = listener.received[topic]
+            assert len(got) == len(sent[topic]), topic
+            if topic == '/contact/force':
+                assert [m.wrench.force.z for _, m in got] == \
+                       [m.wrench.force.z for _, m in sent[topic]]
+                assert [m.header.stamp for _, m in got] == [m.header.stamp for _, m in sent[topic]]
+            elif topic == '/catenary/uplift':
+                assert [m.point.z for _, m in got] == [m.point.z for _, m in sent[topic]]
+            else:  # the recorded /clock, as recorded
+                assert [m.clock for _, m in got] == [m.clock for _, m in sent[topic]]
+            import sys
+            src = np.array(listener.src[topic]); rc = np.array([a for a, _ in got]); lg = np.array([t for t, _ in sent[topic]])*1e-9
+            e1 = np.abs(np.diff(src) - np.diff(lg)); e2 = np.abs(np.diff(rc) - np.diff(lg))
+            print('DEBUG', topic, 'src max', e1.max()*1e3, np.argmax(e1), 'recv max', e2.max()*1e3, np.argmax(e2), 'latency max', (rc-src).max()*1e3, file=sys.stderr)
+            _check_timing(got, [t for t, _ in sent[topic]])
+    finally:
+        listener.close()
+
+
+def test_replay_rate_offset_selection_and_generated_clock(recording, start_installed, wait_until):
+    path, sent = recording
+    topics = ('/contact/force', '/clock')
+    listener, _ = _play(start_installed, wait_until, path, topics, '--rate', '2.0',
+                        '--start-offset', '0.5', '--topics', '/contact/force', '--clock', '50')
+    try:
+        start_ns = sent['/contact/force'][0][0] + 500_000_000
+        expected = [(t, m) for t, m in sent['/contact/force'] if t >= start_ns]
+        wait_until(lambda: len(listener.received['/contact/force']) >= len(expected), 5,
+                   'replayed force messages')
+        got = listener.received['/contact/force']
+        assert [m.wrench.force.z for _, m in got] == [m.wrench.force.z for _, m in expected]
+        _check_timing(got, [t for t, _ in expected], rate=2.0)
+        clock = [m.clock.sec * 10**9 + m.clock.nanosec for _, m in listener.received['/clock']]
+        assert clock and clock == sorted(clock)
+        assert clock[0] == start_ns and clock[-1] <= expected[-1][0]
+        assert set(np.diff(clock)) == {20_000_000}            # 50 Hz in recording time
+        assert not listener.received.get('/catenary/uplift')
+    finally:
+        listener.close()
+
+
+def test_replay_of_a_bad_file_fails_with_one_line(tmp_path, start_installed):
+    bad = tmp_path / 'bad.mcap'
+    bad.write_bytes(b'\x89MCAP0\r\n' + b'\x00' * 10)
+    proc = start_installed('replay', str(bad))
+    code, out, err = proc.wait(timeout_s=20)
+    assert code == 1
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and str(bad) in lines[0] and 'Traceback' not in err
+    _ = stamp  # noqa: F841
