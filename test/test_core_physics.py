@@ -223,7 +223,7 @@ def test_contact_is_unilateral_and_consistent(seed):
         r = sim.step().pantographs[0]
         assert r.contact_force_n >= 0.0
         if r.on_line:
-            gap = r.positions_m[-1] - (sim._contacts[0].static_height + r.uplift_m)
+            gap = r.positions_m[-1] - r.wire_height_m
             if r.in_contact:
                 # penalty law with this step's own displacements
                 assert r.contact_force_n == pytest.approx(seed.contact_stiffness_n_m * gap, rel=1e-9, abs=1e-9)

@@ -63,6 +63,7 @@ class PantographSample:
     in_contact: bool
     on_line: bool
     uplift_m: float
+    wire_height_m: float  # contact-wire height at the contact point, rel. nominal (static sag + uplift)
     positions_m: np.ndarray
     velocities_mps: np.ndarray
     actuator_force_n: float
@@ -651,7 +652,7 @@ class Simulation:
             support_x = support * span + self._origin_m
             samples.append(PantographSample(
                 name=name, position_m=position, contact_force_n=force, in_contact=force > 0.0,
-                on_line=c.on_line, uplift_m=uplift, positions_m=self._panto_state[sl].copy(),
+                on_line=c.on_line, uplift_m=uplift, wire_height_m=c.static_height + uplift, positions_m=self._panto_state[sl].copy(),
                 velocities_mps=self._panto_state[n:2 * n][sl].copy(), actuator_force_n=float(self._actuator[k]),
                 nearest_support_x_m=support_x, nearest_support_uplift_m=s_uplift))
             row[:, k] = (self.time_s, position, force, uplift, force > 0.0, support_x, s_uplift)

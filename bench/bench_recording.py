@@ -1,0 +1,178 @@
+"""Cost of recording to MCAP: write() per message, loop slowdown, bytes per simulated second.
+
+The sim node's topic set: per physics step (1 kHz) contact/force, contact/in_contact,
+pantograph/joint_states, pantograph/panhead_height, catenary/uplift, catenary/support_uplift
+and /clock (7 messages); catenary/wire_profile (MarkerArray, both wires + droppers of the
+seed line) at 20 Hz; /diagnostics at 1 Hz. Messages are built from real physics steps of
+the seed line with the node's own message builders (catenary_ros.nodes.messages).
+
+Measured, for SIM_SECONDS of simulated time:
+  - the loop (physics step + message building) alone, and with every message recorded:
+    background writer (default), inline writer, and serialize-once (the bytes that are
+    published are also the bytes recorded), as CPU time per simulated second;
+  - write() cost per message in the caller [us] (median and 99th percentile);
+  - file bytes per simulated second and the zstd compression ratio.
+No ROS graph (no publishing): the slowdown is relative to the loop without publishing, which
+makes it an upper bound of the node's slowdown.
+
+    AMENT_PREFIX_PATH=$VIRTUAL_ENV python bench/bench_recording.py [--sim-seconds 4]
+"""
+import argparse
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+
+
+def build_loop(sim_seconds):
+    from catenary_ros.core.config import load_model_config
+    from catenary_ros.core.simulation import Simulation
+    from catenary_ros.nodes import messages as m
+    from rosgraph_msgs.msg import Clock
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    cfg = load_model_config(os.path.join(REPO, 'config', 'seed_ktx.yaml'))
+    sim = Simulation(cfg)
+    steps = int(round(sim_seconds / sim.dt))
+    builder = m.SampleMessages(sim.pantograph_names[0], sim.mass_names[0])
+    profile_every = int(round(0.05 / sim.dt))
+    diag_every = int(round(1.0 / sim.dt))
+
+    def messages_of_step(res):
+        t_ns = m.sim_time_ns(res.time_s)
+        stamp = m.stamp(t_ns)
+        out = [('/clock', Clock(clock=stamp))]
+        for topic, msg in builder.build(stamp, res.pantographs[0]).items():
+            out.append(('/' + topic, msg))
+        if res.step_index % profile_every == 0:
+            out.append(('/catenary/wire_profile', m.wire_profile_markers(stamp, sim.wire_profile())))
+        if res.step_index % diag_every == 0:
+            d = DiagnosticArray()
+            d.header.stamp = stamp
+            d.status = [DiagnosticStatus(name='sim', values=[KeyValue(key='rtf', value='1.0')])]
+            out.append(('/diagnostics', d))
+        return t_ns, out
+
+    return sim, steps, messages_of_step
+
+
+def topic_types():
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PointStamped, WrenchStamped
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Bool
+    from visualization_msgs.msg import MarkerArray
+    return {'/clock': Clock, '/contact/force': WrenchStamped, '/contact/in_contact': Bool,
+            '/pantograph/joint_states': JointState, '/pantograph/panhead_height': PointStamped,
+            '/catenary/uplift': PointStamped, '/catenary/support_uplift': PointStamped,
+            '/catenary/wire_profile': MarkerArray, '/diagnostics': DiagnosticArray}
+
+
+def run(mode, sim_seconds, tmp):
+    """CPU seconds of the loop for sim_seconds, plus recorder figures."""
+    from rclpy.qos import QoSProfile
+    from rclpy.serialization import serialize_message
+    from catenary_ros.recording.writer import McapRecorder, RecorderOptions
+    sim, steps, messages_of_step = build_loop(sim_seconds)
+    rec = None
+    if mode != 'off':
+        path = os.path.join(tmp, f'{mode}.mcap')
+        rec = McapRecorder(path, RecorderOptions(background=(mode != 'inline')))
+        for topic, cls in topic_types().items():
+            rec.register(topic, cls, QoSProfile(depth=100))
+    write_us = []
+    uncompressed = 0
+    count = 0
+    cpu0, wall0 = time.process_time(), time.perf_counter()
+    for _ in range(steps):
+        res = sim.step(0.0)
+        t_ns, msgs = messages_of_step(res)
+        if rec is None:
+            continue
+        for topic, msg in msgs:
+            t = time.perf_counter()
+            if mode == 'serialize_once':
+                data = serialize_message(msg)      # the node would publish these same bytes
+                rec.write(topic, data, t_ns)
+            else:
+                rec.write(topic, msg, t_ns)
+            write_us.append((time.perf_counter() - t) * 1e6)
+            count += 1
+    loop_cpu, loop_wall = time.process_time() - cpu0, time.perf_counter() - wall0
+    result = {'mode': mode, 'sim_seconds': sim_seconds, 'steps': steps,
+              'loop_cpu_s_per_sim_s': loop_cpu / sim_seconds,
+              'loop_wall_s_per_sim_s': loop_wall / sim_seconds}
+    if rec is not None:
+        t = time.perf_counter()
+        rec.close()
+        result['close_s'] = time.perf_counter() - t
+        size = os.path.getsize(rec.path)
+        from mcap.reader import make_reader
+        with open(rec.path, 'rb') as f:
+            summary = make_reader(f).get_summary()
+        uncompressed = sum(ci.uncompressed_size for ci in summary.chunk_indexes)
+        compressed = sum(ci.compressed_size for ci in summary.chunk_indexes)
+        write_us.sort()
+        result.update({
+            'messages': count, 'messages_per_sim_s': count / sim_seconds,
+            'write_us_median': statistics.median(write_us),
+            'write_us_mean': statistics.fmean(write_us),
+            'write_us_p99': write_us[int(0.99 * (len(write_us) - 1))],
+            'file_bytes': size, 'bytes_per_sim_s': size / sim_seconds,
+            'chunks': len(summary.chunk_indexes),
+            'compression_ratio': uncompressed / compressed if compressed else None,
+            'uncompressed_bytes_per_sim_s': uncompressed / sim_seconds,
+        })
+    return result
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--sim-seconds', type=float, default=4.0)
+    parser.add_argument('--repeat', type=int, default=2, help='best of N per mode')
+    parser.add_argument('--out', default=os.path.join(REPO, 'bench', 'results_recording.json'))
+    args = parser.parse_args(argv)
+    modes = ['off', 'background', 'inline', 'serialize_once']
+    best = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(args.repeat):
+            for mode in modes:   # interleaved, so machine load hits every mode alike
+                for f in os.listdir(tmp):
+                    os.remove(os.path.join(tmp, f))
+                r = run(mode, args.sim_seconds, tmp)
+                if mode not in best or r['loop_cpu_s_per_sim_s'] < best[mode]['loop_cpu_s_per_sim_s']:
+                    best[mode] = r
+    base = best['off']['loop_cpu_s_per_sim_s']
+    for r in best.values():
+        r['slowdown_pct_vs_off'] = 100.0 * (r['loop_cpu_s_per_sim_s'] / base - 1.0)
+    print(f'{"mode":<15} {"loop CPU s/sim s":>16} {"slowdown":>9} {"write us med":>12} '
+          f'{"p99":>8} {"bytes/sim s":>12} {"zstd ratio":>10}')
+    for mode in modes:
+        r = best[mode]
+        if mode == 'off':
+            print(f'{mode:<15} {r["loop_cpu_s_per_sim_s"]:>16.3f} {"-":>9} {"-":>12} {"-":>8} '
+                  f'{"-":>12} {"-":>10}')
+            continue
+        print(f'{mode:<15} {r["loop_cpu_s_per_sim_s"]:>16.3f} {r["slowdown_pct_vs_off"]:>8.1f}% '
+              f'{r["write_us_median"]:>12.1f} {r["write_us_p99"]:>8.1f} '
+              f'{r["bytes_per_sim_s"]:>12.0f} {r["compression_ratio"]:>10.2f}')
+    bg = best['background']
+    print(f'\n{bg["messages_per_sim_s"]:.0f} messages per simulated second; '
+          f'{bg["bytes_per_sim_s"] / 1024:.1f} KiB per simulated second on disk '
+          f'({bg["uncompressed_bytes_per_sim_s"] / 1024:.1f} KiB uncompressed)')
+    data = {'host_cpus': os.cpu_count(), 'load_avg_1min': os.getloadavg()[0],
+            'python': sys.version.split()[0], 'results': best}
+    with open(args.out, 'w') as f:
+        json.dump(data, f, indent=2)
+    print(f'written {args.out}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
