@@ -12,8 +12,8 @@ Measured, for SIM_SECONDS of simulated time:
     published are also the bytes recorded), as CPU time per simulated second;
   - write() cost per message in the caller [us] (median and 99th percentile);
   - file bytes per simulated second and the zstd compression ratio.
-No ROS graph (no publishing): the slowdown is relative to the loop without publishing, which
-makes it an upper bound of the node's slowdown.
+No executor and no subscriber: the node's own overhead (timer, executor, diagnostics) is not
+in the baseline, so the slowdown is an upper bound of the node's.
 
     AMENT_PREFIX_PATH=$VIRTUAL_ENV python bench/bench_recording.py [--sim-seconds 4]
 """
@@ -74,37 +74,49 @@ def topic_types():
             '/catenary/wire_profile': MarkerArray, '/diagnostics': DiagnosticArray}
 
 
-def run(mode, sim_seconds, tmp):
+MODES = {
+    # name: (record?, writer in background?, serialize once and publish the bytes?)
+    'off': (False, True, False),
+    'off_serialize_once': (False, True, True),
+    'record': (True, True, False),
+    'record_inline': (True, False, False),
+    'record_serialize_once': (True, True, True),
+}
+
+
+def run(mode, sim_seconds, tmp, node):
     """CPU seconds of the loop for sim_seconds, plus recorder figures."""
     from rclpy.qos import QoSProfile
     from rclpy.serialization import serialize_message
     from catenary_ros.recording.writer import McapRecorder, RecorderOptions
+    record, background, once = MODES[mode]
     sim, steps, messages_of_step = build_loop(sim_seconds)
+    publishers = {t: node.create_publisher(cls, t, QoSProfile(depth=100))
+                  for t, cls in topic_types().items()}
     rec = None
-    if mode != 'off':
+    if record:
         path = os.path.join(tmp, f'{mode}.mcap')
-        rec = McapRecorder(path, RecorderOptions(background=(mode != 'inline')))
+        rec = McapRecorder(path, RecorderOptions(background=background))
         for topic, cls in topic_types().items():
             rec.register(topic, cls, QoSProfile(depth=100))
     write_us = []
-    uncompressed = 0
     count = 0
     cpu0, wall0 = time.process_time(), time.perf_counter()
     for _ in range(steps):
         res = sim.step(0.0)
         t_ns, msgs = messages_of_step(res)
-        if rec is None:
-            continue
         for topic, msg in msgs:
-            t = time.perf_counter()
-            if mode == 'serialize_once':
-                data = serialize_message(msg)      # the node would publish these same bytes
-                rec.write(topic, data, t_ns)
-            else:
+            if once:
+                msg = serialize_message(msg)       # published and recorded as the same bytes
+            publishers[topic].publish(msg)
+            if rec is not None:
+                t = time.perf_counter()
                 rec.write(topic, msg, t_ns)
-            write_us.append((time.perf_counter() - t) * 1e6)
-            count += 1
+                write_us.append((time.perf_counter() - t) * 1e6)
+                count += 1
     loop_cpu, loop_wall = time.process_time() - cpu0, time.perf_counter() - wall0
+    for pub in publishers.values():
+        node.destroy_publisher(pub)
     result = {'mode': mode, 'sim_seconds': sim_seconds, 'steps': steps,
               'loop_cpu_s_per_sim_s': loop_cpu / sim_seconds,
               'loop_wall_s_per_sim_s': loop_wall / sim_seconds}
@@ -138,31 +150,44 @@ def main(argv=None):
     parser.add_argument('--repeat', type=int, default=2, help='best of N per mode')
     parser.add_argument('--out', default=os.path.join(REPO, 'bench', 'results_recording.json'))
     args = parser.parse_args(argv)
-    modes = ['off', 'background', 'inline', 'serialize_once']
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    os.environ.setdefault('ROS_DOMAIN_ID', str(10 + os.getpid() % 90))
+    import rclpy
+    rclpy.init()
+    node = rclpy.create_node('bench_recording')
     best = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        for _ in range(args.repeat):
-            for mode in modes:   # interleaved, so machine load hits every mode alike
-                for f in os.listdir(tmp):
-                    os.remove(os.path.join(tmp, f))
-                r = run(mode, args.sim_seconds, tmp)
-                if mode not in best or r['loop_cpu_s_per_sim_s'] < best[mode]['loop_cpu_s_per_sim_s']:
-                    best[mode] = r
-    base = best['off']['loop_cpu_s_per_sim_s']
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            run('record', 0.2, tmp, node)           # warm-up: type supports, imports
+            for _ in range(args.repeat):
+                for mode in MODES:   # interleaved, so machine load hits every mode alike
+                    for f in os.listdir(tmp):
+                        os.remove(os.path.join(tmp, f))
+                    r = run(mode, args.sim_seconds, tmp, node)
+                    if mode not in best or \
+                            r['loop_cpu_s_per_sim_s'] < best[mode]['loop_cpu_s_per_sim_s']:
+                        best[mode] = r
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
     for r in best.values():
-        r['slowdown_pct_vs_off'] = 100.0 * (r['loop_cpu_s_per_sim_s'] / base - 1.0)
-    print(f'{"mode":<15} {"loop CPU s/sim s":>16} {"slowdown":>9} {"write us med":>12} '
+        base = best['off_serialize_once' if MODES[r['mode']][2] else 'off']
+        r['slowdown_pct'] = 100.0 * (r['loop_cpu_s_per_sim_s'] /
+                                     base['loop_cpu_s_per_sim_s'] - 1.0)
+    print(f'{"mode":<22} {"loop CPU s/sim s":>16} {"slowdown":>9} {"write us med":>12} '
           f'{"p99":>8} {"bytes/sim s":>12} {"zstd ratio":>10}')
-    for mode in modes:
+    for mode in MODES:
         r = best[mode]
-        if mode == 'off':
-            print(f'{mode:<15} {r["loop_cpu_s_per_sim_s"]:>16.3f} {"-":>9} {"-":>12} {"-":>8} '
+        if not MODES[mode][0]:
+            print(f'{mode:<22} {r["loop_cpu_s_per_sim_s"]:>16.3f} {"-":>9} {"-":>12} {"-":>8} '
                   f'{"-":>12} {"-":>10}')
             continue
-        print(f'{mode:<15} {r["loop_cpu_s_per_sim_s"]:>16.3f} {r["slowdown_pct_vs_off"]:>8.1f}% '
+        print(f'{mode:<22} {r["loop_cpu_s_per_sim_s"]:>16.3f} {r["slowdown_pct"]:>8.1f}% '
               f'{r["write_us_median"]:>12.1f} {r["write_us_p99"]:>8.1f} '
               f'{r["bytes_per_sim_s"]:>12.0f} {r["compression_ratio"]:>10.2f}')
-    bg = best['background']
+    print('(slowdown: loop CPU time vs the same loop without recording; serialize_once vs '
+          'off_serialize_once)')
+    bg = best['record']
     print(f'\n{bg["messages_per_sim_s"]:.0f} messages per simulated second; '
           f'{bg["bytes_per_sim_s"] / 1024:.1f} KiB per simulated second on disk '
           f'({bg["uncompressed_bytes_per_sim_s"] / 1024:.1f} KiB uncompressed)')

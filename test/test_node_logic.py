@@ -235,6 +235,34 @@ def test_controller_saturates_without_windup():
     assert recover[-1] < 0.0                 # quickly pulls down: the integral did not wind up
 
 
+def test_span_learning_cancels_a_periodic_disturbance_through_a_delay():
+    # synthetic plant: P = 150 + 30 sin(2 pi x / 63) + u(t - 80 ms); the learning term alone must remove most of
+    # the periodic part within a few spans (the feedback terms are off)
+    gains = ControllerGains(setpoint_n=150.0, kp=0.0, ki=0.0, lowpass_hz=0.0, max_force_n=1e6,
+                            learning_period_m=63.0, learning_gain=0.5, learning_lead_s=0.08)
+    c = ContactForceController(gains)
+    dt, v, delay = 0.001, 300.0 / 3.6, 80
+    commands = [0.0] * delay
+    errors = []
+    for k in range(int(8 * 63.0 / v / dt)):            # 8 spans
+        x = v * k * dt
+        p = 150.0 + 30.0 * math.sin(2 * math.pi * x / 63.0) + commands[-delay]
+        commands.append(c.update((k + 1) * 1_000_000, p, position_m=x))
+        errors.append(p - 150.0)
+    per_span = int(63.0 / v / dt)
+    first = math.sqrt(sum(e * e for e in errors[:per_span]) / per_span)
+    last = math.sqrt(sum(e * e for e in errors[-per_span:]) / per_span)
+    assert first == pytest.approx(30.0 / math.sqrt(2), rel=0.1)
+    assert last < 0.2 * first
+
+
+def test_learning_off_without_period_or_position():
+    c = ContactForceController(ControllerGains(learning_period_m=0.0))
+    assert c.learning is None and not c.uses_position
+    c2 = ContactForceController(ControllerGains(kp=0.0, ki=0.0, learning_period_m=63.0))
+    assert c2.update(1, 100.0) == 0.0 and c2.update(2, 100.0) == 0.0   # no position given: no learning
+
+
 # ---------------------------------------------------------------------------------------------- recording names
 def test_flatten_and_file_name():
     flat = flatten({'a': {'b': 1, 'c': 'x', 'd': [1, 2]}, 'e': None})

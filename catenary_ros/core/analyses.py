@@ -170,9 +170,11 @@ def stiffness_along_span(cfg: ModelConfig, span_index: int | None = None, n_poin
         x = x0 + np.linspace(0.0, line.span_length_m, n_points)
     results = [solver.solve(float(xi), force) for xi in x]
     uplift = np.array([r.uplift_at_load_m for r in results])
+    with np.errstate(divide="ignore"):  # at a fixed line end the uplift is 0: infinite stiffness
+        stiffness = force / uplift
     return SpanStiffness(span_index=span_index, force_n=force, x_m=np.asarray(x, dtype=float),
                          position_in_span_m=np.asarray(x, dtype=float) - x0, uplift_m=uplift,
-                         stiffness_n_m=force / uplift, elasticity_mm_n=1000.0 * uplift / force,
+                         stiffness_n_m=stiffness, elasticity_mm_n=1000.0 * uplift / force,
                          slack_droppers=np.array([len(r.slack_dropper_x_m) for r in results]))
 
 

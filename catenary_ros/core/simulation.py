@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg.blas import daxpy
+from scipy.linalg.lapack import dgesv, dpbtrs
 
 from .banded import BandedSPD
 from .catenary import CW, DOFS_PER_NODE, MW, CatenaryModel
@@ -111,12 +112,13 @@ class _Element:
     """What the contact needs of one contact-wire element, computed once:
     its DOFs, static shape, local response G = A^-1 [e_dof...], the block of G
     on its own DOFs, and d_j . G for the droppers within reach."""
-    __slots__ = ("index", "x0", "length", "dofs", "valid", "static", "response", "self_block",
+    __slots__ = ("index", "x0", "length", "dofs", "valid", "all_valid", "static", "response", "self_block",
                  "near_droppers", "dropper_coupling")
 
     def __init__(self, index, x0, length, dofs, static, response, dropper_md, dropper_cd):
         self.index, self.x0, self.length = index, x0, length
         self.valid = dofs >= 0
+        self.all_valid = bool(self.valid.all())
         self.dofs = dofs[self.valid]
         self.static = static[self.valid]
         self.response = response  # _LocalResponse with one column per valid DOF
@@ -132,7 +134,7 @@ class _Element:
         x3 = x2 * xi
         l = self.length
         n = np.array((1.0 - 3.0 * x2 + 2.0 * x3, l * (xi - 2.0 * x2 + x3), 3.0 * x2 - 2.0 * x3, l * (x3 - x2)))
-        return n[self.valid]
+        return n if self.all_valid else n[self.valid]
 
     def contains(self, x: float) -> bool:
         return self.x0 <= x < self.x0 + self.length
@@ -205,9 +207,11 @@ class Simulation:
         self._rayleigh = (alpha_r, beta_r)
         effective = it.effective(m.M, alpha_r * m.M + beta_r * m.K, m.K)
         self._effective = BandedSPD(effective)
-        self._A = effective.todia()
-        self._M = m.M.todia()
-        self._K = m.K.todia()
+        self._factor = self._effective.factor
+        # csr: the removed end DOFs add sparse extra diagonals that dia would store in full
+        self._A = effective.tocsr()
+        self._M = m.M.tocsr()
+        self._K = m.K.tocsr()
         # three-level coefficients (fast path): A = p M + q K
         p_, q_ = it.mass_factor + it.damping_factor * alpha_r, 1.0 + it.damping_factor * beta_r
         c0, c1 = it.c0, it.c1
@@ -237,6 +241,10 @@ class Simulation:
         self._dropper_t0 = m.static.dropper_tension_n
         self._slack_enabled = cfg.droppers.slack_in_compression
         self._dropper_kk = self._dropper_k * (1.0 + beta_r * it.c1)
+        # F = T0 + e_u du[n] + e_v dv[n] + e_a da[n] + kk du[n+1]
+        self._uses_da = beta_r != 0.0 and it.c5 != 0.0
+        self._dropper_e = (-beta_r * it.c1 * self._dropper_k, beta_r * it.c4 * self._dropper_k,
+                           beta_r * it.c5 * self._dropper_k)
 
         self.window_m = cfg.analysis.window_m
         if history_capacity is None:
@@ -418,7 +426,7 @@ class Simulation:
     def _contact_points(self, x: np.ndarray) -> list[_Contact]:
         points = []
         previous = getattr(self, "_contacts", None) or []
-        for k, xk in enumerate(x):
+        for k, xk in enumerate(x.tolist()):
             if self._on_line(xk):
                 el = previous[k].element if k < len(previous) and previous[k].on_line else None
                 if el is None or not el.contains(xk):
@@ -447,11 +455,16 @@ class Simulation:
     # ------------------------------------------------------------------ stepping
     def step(self, actuator_forces_n=0.0) -> StepResult:
         """Advance one time step with the given actuator force(s) on the frame(s)."""
-        act = np.broadcast_to(np.asarray(actuator_forces_n, dtype=float), (self.n_pantographs,))
-        if not np.all(np.isfinite(act)):
-            raise ValueError("actuator forces must be finite")
+        if isinstance(actuator_forces_n, (float, int)):
+            if not math.isfinite(actuator_forces_n):
+                raise ValueError("actuator forces must be finite")
+            act = np.full(self.n_pantographs, float(actuator_forces_n))
+        else:
+            act = np.array(np.broadcast_to(np.asarray(actuator_forces_n, dtype=float), (self.n_pantographs,)))
+            if not np.all(np.isfinite(act)):
+                raise ValueError("actuator forces must be finite")
         it, p = self.integrator, self.panto
-        self._actuator = act.copy()
+        self._actuator = act
 
         # 1. predictors
         if self.fast:
@@ -464,7 +477,7 @@ class Simulation:
             np.add.at(rhs, dofs, 2.0 * vals)
             dofs, vals = self._loads_prev
             np.add.at(rhs, dofs, vals)
-            rhs += self._background_rhs
+            daxpy(self._background_rhs, rhs)
         else:
             af = it.alpha_f
             alpha_r, beta_r = self._rayleigh
@@ -474,7 +487,9 @@ class Simulation:
                 dofs, vals = self._loads
                 np.add.at(rhs, dofs, af * vals)
             rhs += self._background_rhs
-        u_free = self._effective.solve(rhs)
+        u_free, info = dpbtrs(self._factor, rhs)
+        if info:
+            raise np.linalg.LinAlgError(f"dpbtrs failed (info={info})")
 
         f_known = self._constant_forces.copy()
         f_known[p.bottom] += act
@@ -499,8 +514,8 @@ class Simulation:
             np.add.at(rhs, dofs, vals)
             self._y_prev, self._y = self._y, rhs
             self._Mu_prev, self._Mu = self._Mu, self._M @ u_new
-            dv_new = it.c1 * (du_new - self._du) - self._dv
-            self._da = it.c0 * (du_new - self._du) - it.c2 * self._dv - self._da
+            ddu = du_new - self._du
+            dv_new = it.c1 * ddu - self._dv
         else:
             self.v, self.a = it.advance(self.u, self.v, self.a, u_new)
             self.u_prev, self.u = self.u, u_new
@@ -520,15 +535,38 @@ class Simulation:
     def _solve_constraints(self, u_free: np.ndarray, head_free: np.ndarray):
         """Contact forces and slack-dropper corrections of this step, and the
         displacements with them (active-set loop on a small dense system)."""
-        it = self.integrator
-        omega = 1.0 - it.alpha_f
+        omega = 1.0 - self.integrator.alpha_f
         contacts = self._contacts
         n_p = self.n_pantographs
-        # dropper force law F = t0 + kk du[n+1] (Rayleigh stiffness damping included)
-        beta_r = self._rayleigh[1]
-        t0 = self._dropper_t0 + beta_r * self._dropper_k * (-it.c1 * self._du + it.c4 * self._dv + it.c5 * self._da)
+        e_u, e_v, e_a = self._dropper_e
+        t0 = self._dropper_t0 + e_u * self._du + e_v * self._dv
+        if self._uses_da:
+            t0 += e_a * self._da
         kk = self._dropper_kk
         du_free = u_free[self._md] - u_free[self._cd]
+        prescribed = self.prescribed_force_n is not None
+
+        if n_p == 1 and not prescribed and not self._slack.any():
+            # The common case: one pantograph, every dropper taut so far.
+            c = contacts[0]
+            if c.on_line and self._contact_force[0] > 0.0:
+                g = c.response.values @ c.n
+                el = c.element
+                diag = 1.0 / self.cfg.contact_stiffness_n_m - self._head_compliance[0] + omega * float(
+                    c.n @ el.self_block @ c.n)
+                force = (head_free[0] - c.static_height - float(c.n @ u_free[el.dofs])) / diag
+                if force > 0.0:
+                    du = du_free.copy()
+                    du[el.near_droppers] += omega * force * (el.dropper_coupling @ c.n)
+                    if not self._slack_enabled or not np.any(t0 + kk * du < 0.0):
+                        start = c.response.start
+                        u_free[start:start + g.shape[0]] += (omega * force) * g
+                        return np.array([force]), u_free
+        return self._solve_constraints_general(u_free, head_free, t0, kk, du_free, omega, prescribed)
+
+    def _solve_constraints_general(self, u_free, head_free, t0, kk, du_free, omega, prescribed):
+        contacts = self._contacts
+        n_p = self.n_pantographs
         z0 = np.array([c.static_height for c in contacts])
         w_free = np.array([c.wire(u_free) for c in contacts])
         # g_k = A^-1 N_k^T on its window, and d_j . g_k for the droppers within reach
@@ -537,7 +575,6 @@ class Simulation:
         for k, c in enumerate(contacts):
             if c.on_line:
                 coupling[k, c.element.near_droppers] = c.element.dropper_coupling @ c.n
-        prescribed = self.prescribed_force_n is not None
         on_line = np.array([c.on_line for c in contacts])
         in_contact = on_line.copy() if prescribed else self._contact_force > 0.0
         slack = self._slack.copy() if self._slack_enabled else self._slack
@@ -559,13 +596,13 @@ class Simulation:
                 gaps = head_free + self._head_compliance * contact - z0 - walls
                 new_contact = np.where(in_contact, contact > 0.0, gaps > 0.0)
             new_slack = np.where(slack, s < 0.0, t0 + kk * du_new < 0.0) if self._slack_enabled else slack
-            if np.array_equal(new_contact, in_contact) and np.array_equal(new_slack, slack):
+            if not ((new_contact ^ in_contact).any() or (new_slack ^ slack).any()):
                 break
             in_contact, slack = new_contact, new_slack
         else:
             self.active_set_failures += 1
         contact = np.where(in_contact, contact, 0.0)
-        u_new = u_free.copy()
+        u_new = u_free
         for k, c in enumerate(contacts):
             if contact[k] and c.on_line:
                 start = c.response.start
@@ -623,12 +660,15 @@ class Simulation:
                 mat[r, col] += omega * self._contact_coupling(k, l, g)
             rhs[r] = head_free[k] - z0[k] - w_free[k]
         if len(sj):
-            cks = coupling[np.ix_(ci, sj)]
+            cks = coupling[ci][:, sj]
             mat[:nc, nc:] = omega * cks
             mat[nc:, :nc] = -(kk[sj] * omega)[:, None] * cks.T
-            mat[nc:, nc:] = np.eye(len(sj)) - (kk[sj] * omega)[:, None] * self._dropper_coupling[np.ix_(sj, sj)]
+            mat[nc:, nc:] = -(kk[sj] * omega)[:, None] * self._dropper_coupling[sj][:, sj]
+            mat[nc:, nc:].flat[::len(sj) + 1] += 1.0
             rhs[nc:] = t0[sj] + kk[sj] * known_du[sj]
-        sol = np.linalg.solve(mat, rhs)
+        _lu, _piv, sol, info = dgesv(mat, rhs)
+        if info:
+            raise np.linalg.LinAlgError(f"singular contact/dropper system (info={info})")
         contact[ci] = sol[:nc]
         s[sj] = sol[nc:]
         return contact, s
@@ -640,6 +680,7 @@ class Simulation:
         n = p.n
         samples = []
         row = np.zeros((len(_History.FIELDS), self.n_pantographs))
+        x = x.tolist()
         for k, name in enumerate(self.pantograph_names):
             c = self._contacts[k]
             uplift = c.wire(self.u)

@@ -32,15 +32,15 @@ import numpy as np
 @dataclass
 class ControllerGains:
     setpoint_n: float = 150.0
-    kp: float = 0.5
-    ki: float = 2.0            # 1/s
+    kp: float = 0.0
+    ki: float = 0.5            # 1/s
     kd: float = 0.0            # s
     lowpass_hz: float = 20.0   # cutoff of the first-order filter on the measured force; 0 = no filter
     max_force_n: float = 200.0
     panhead_damping_ns_m: float = 0.0   # extra damping on the panhead velocity [N s/m]; 0 = off
-    learning_period_m: float = 0.0      # span length the disturbance repeats with; 0 = no learning term
+    learning_period_m: float = 63.0     # span length the disturbance repeats with (seed line); 0 = no learning
     learning_gain: float = 0.5          # per pass (0 < g < ~1)
-    learning_lead_s: float = 0.06       # phase lead: the plant's apparent delay
+    learning_lead_s: float = 0.08       # phase lead: about the plant's apparent delay (best of 0.04-0.12 s)
     learning_bin_m: float = 0.25        # resolution of the stored correction
     learning_smoothing_m: float = 1.5   # Gaussian sigma of the spatial Q filter
 
@@ -77,10 +77,14 @@ class ContactForceController:
         self.resets = 0   # times the stamps went backwards (sim reset / new pass)
         self.reset()
 
-    def reset(self) -> None:
+    def rebuild_learning(self) -> None:
+        """New (empty) learned table for the current learning_* gains."""
         g = self.gains
         self.learning = (SpanLearning(g.learning_period_m, g.learning_bin_m, g.learning_smoothing_m)
                          if g.learning_period_m > 0.0 else None)
+
+    def reset(self) -> None:
+        self.rebuild_learning()
         self._last_x: Optional[float] = None
         self._last_stamp_ns: Optional[int] = None
         self._last_output = 0.0

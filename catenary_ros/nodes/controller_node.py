@@ -1,10 +1,12 @@
 """The example active pantograph `controller` (`ros2 run catenary_ros controller`).
 
-Subscribes to `contact/force` (and, when panhead damping is on, `pantograph/joint_states`), answers every state
-with an actuator command on `pantograph/actuator_force` whose header.stamp is the stamp of the state it reacted
-to. That one rule makes it work in both modes of `sim`: free-running (the sim holds the latest command) and
-lockstep (the sim waits for exactly that stamp). The control law (control.py) only uses the stamps for time,
-so the same states give the same commands, bit for bit.
+Subscribes to `contact/force`, `pantograph/panhead_height` (x along the line, for the span-periodic learning
+term) and `pantograph/joint_states` (panhead velocity, only when panhead damping is on), pairs the messages of
+one state by their header stamp, and answers every state with an actuator command on
+`pantograph/actuator_force` whose header.stamp is the stamp of the state it reacted to. That one rule makes it
+work in both modes of `sim`: free-running (the sim holds the latest command) and lockstep (the sim waits for
+exactly that stamp). The control law (control.py) takes time only from the stamps, so the same states give the
+same commands, bit for bit.
 
 For a train with several pantographs run one controller per pantograph in its namespace:
 `controller --ros-args -r __ns:=/leading` (then `contact/force` is `/leading/contact/force`).
@@ -18,7 +20,7 @@ import rclpy
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import PointStamped, WrenchStamped
 from sensor_msgs.msg import JointState
 
 from catenary_ros.nodes import messages as m
@@ -44,9 +46,24 @@ CONTROLLER_PARAMETERS = spec_table([
     ParamSpec('panhead_damping_ns_m', float, _DEFAULTS.panhead_damping_ns_m,
               'Extra damping on the panhead velocity (from pantograph/joint_states, paired by stamp); 0 = off.',
               low=0.0, high=1.0e5, unit='N s/m'),
+    ParamSpec('learning_period_m', float, _DEFAULTS.learning_period_m,
+              'Span-periodic learning term: the span length of the line (the seed line: 63 m); 0 = off. '
+              'A change restarts the learning.', low=0.0, high=10000.0, unit='m'),
+    ParamSpec('learning_gain', float, _DEFAULTS.learning_gain,
+              'Learning gain per pass over a span.', low=0.0, high=2.0),
+    ParamSpec('learning_lead_s', float, _DEFAULTS.learning_lead_s,
+              'Phase lead of the learning term (about the delay from frame force to contact force).',
+              low=0.0, high=1.0, unit='s'),
+    ParamSpec('learning_bin_m', float, _DEFAULTS.learning_bin_m, 'Resolution of the learned correction.',
+              low=0.0, low_exclusive=True, high=10.0, unit='m'),
+    ParamSpec('learning_smoothing_m', float, _DEFAULTS.learning_smoothing_m,
+              'Gaussian smoothing (sigma) of the learned correction along the span.', low=0.0, high=50.0,
+              unit='m'),
 ])
+#: Parameters whose change rebuilds the learned table (its layout depends on them).
+_LEARNING_LAYOUT = ('learning_period_m', 'learning_bin_m', 'learning_smoothing_m')
 
-#: States kept while waiting for their partner message (force <-> joint state with the same stamp).
+#: States kept while waiting for their partner messages (same stamp on every topic of one state).
 _PAIRING_BUFFER = 1000
 
 
@@ -58,54 +75,67 @@ class ControllerNode(Node):
         qos = m.qos(m.FAST_QOS_DEPTH)
         self._pub = self.create_publisher(WrenchStamped, m.ACTUATOR_FORCE, qos)
         self.create_subscription(WrenchStamped, m.CONTACT_FORCE, self._on_force, qos)
-        self.create_subscription(JointState, m.JOINT_STATES, self._on_joints, qos)
-        self._forces: dict[int, WrenchStamped] = {}
-        self._velocities: dict[int, float] = {}
+        # The other parts of a state are subscribed only while the law uses them (one callback less per state).
+        self._optional_subs: dict = {}
+        self._subscribe_needed()
+        self._partial: dict[int, dict] = {}   # stamp -> parts of that state received so far
         self.commands_sent = 0
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
         g = self.law.gains
-        self.get_logger().info(f'set-point {g.setpoint_n:g} N, kp {g.kp:g}, ki {g.ki:g} 1/s, kd {g.kd:g} s, '
-                               f'low-pass {g.lowpass_hz:g} Hz, limit +/-{g.max_force_n:g} N; answering '
-                               f'{self.resolve_topic_name(m.CONTACT_FORCE)} on {self._pub.topic_name}')
+        self.get_logger().info(
+            f'set-point {g.setpoint_n:g} N, kp {g.kp:g}, ki {g.ki:g} 1/s, kd {g.kd:g} s, low-pass '
+            f'{g.lowpass_hz:g} Hz, learning period {g.learning_period_m:g} m (gain {g.learning_gain:g}, lead '
+            f'{g.learning_lead_s:g} s), limit +/-{g.max_force_n:g} N; answering '
+            f'{self.resolve_topic_name(m.CONTACT_FORCE)} on {self._pub.topic_name}')
 
-    @property
-    def _uses_velocity(self) -> bool:
-        return self.law.gains.panhead_damping_ns_m > 0.0
+    def _needed(self) -> set:
+        """The parts of a state the law needs before it can answer."""
+        parts = {'force'}
+        if self.law.uses_position:
+            parts.add('x')
+        if self.law.gains.panhead_damping_ns_m > 0.0:
+            parts.add('v')
+        return parts
+
+    def _subscribe_needed(self) -> None:
+        wanted = {'x': (PointStamped, m.PANHEAD_HEIGHT, self._on_position),
+                  'v': (JointState, m.JOINT_STATES, self._on_joints)}
+        needed = self._needed()
+        for part, (msg_type, topic, callback) in wanted.items():
+            if part in needed and part not in self._optional_subs:
+                self._optional_subs[part] = self.create_subscription(msg_type, topic, callback,
+                                                                     m.qos(m.FAST_QOS_DEPTH))
+            elif part not in needed and part in self._optional_subs:
+                self.destroy_subscription(self._optional_subs.pop(part))
 
     def _on_force(self, msg: WrenchStamped) -> None:
-        stamp_ns = m.stamp_to_ns(msg.header.stamp)
-        if not self._uses_velocity:
-            self._answer(msg, stamp_ns, 0.0)
-            return
-        velocity = self._velocities.pop(stamp_ns, None)
-        if velocity is None:
-            self._remember(self._forces, stamp_ns, msg)
-        else:
-            self._answer(msg, stamp_ns, velocity)
+        self._part(m.stamp_to_ns(msg.header.stamp), 'force', msg)
+
+    def _on_position(self, msg: PointStamped) -> None:
+        self._part(m.stamp_to_ns(msg.header.stamp), 'x', msg.point.x)
 
     def _on_joints(self, msg: JointState) -> None:
-        if not self._uses_velocity or not msg.velocity:
+        if msg.velocity:
+            self._part(m.stamp_to_ns(msg.header.stamp), 'v', float(msg.velocity[-1]))   # top mass = panhead
+
+    def _part(self, stamp_ns: int, name: str, value) -> None:
+        parts = self._partial.setdefault(stamp_ns, {})
+        parts[name] = value
+        if not self._needed() <= parts.keys():
+            while len(self._partial) > _PAIRING_BUFFER:       # a partner that never comes must not grow memory
+                self._partial.pop(next(iter(self._partial)))
             return
-        stamp_ns = m.stamp_to_ns(msg.header.stamp)
-        velocity = float(msg.velocity[-1])          # top mass = panhead
-        force = self._forces.pop(stamp_ns, None)
-        if force is None:
-            self._remember(self._velocities, stamp_ns, velocity)
-        else:
-            self._answer(force, stamp_ns, velocity)
+        del self._partial[stamp_ns]
+        self._answer(stamp_ns, parts)
 
-    @staticmethod
-    def _remember(buffer: dict, stamp_ns: int, value) -> None:
-        buffer[stamp_ns] = value
-        while len(buffer) > _PAIRING_BUFFER:          # a partner that never comes must not grow memory
-            buffer.pop(next(iter(buffer)))
-
-    def _answer(self, state: WrenchStamped, stamp_ns: int, velocity: float) -> None:
+    def _answer(self, stamp_ns: int, parts: dict) -> None:
+        state = parts['force']
         command = WrenchStamped()
         command.header.stamp = state.header.stamp        # the stamp of the state this command answers
         command.header.frame_id = state.header.frame_id
-        command.wrench.force.z = self.law.update(stamp_ns, state.wrench.force.z, velocity)
+        command.wrench.force.z = self.law.update(stamp_ns, state.wrench.force.z, parts.get('v', 0.0),
+                                                 parts.get('x'))
         self._pub.publish(command)
         self.commands_sent += 1
 
@@ -114,10 +144,20 @@ class ControllerNode(Node):
         return SetParametersResult(successful=reason is None, reason=reason or '')
 
     def _apply(self, params) -> None:
+        needed_before = self._needed()
+        relayout = False
         for param in params:
             if param.name in CONTROLLER_PARAMETERS:
                 setattr(self.law.gains, param.name, param.value)
+                relayout |= param.name in _LEARNING_LAYOUT
                 self.get_logger().info(f'{param.name} = {param.value!r}')
+        if relayout:
+            self.law.rebuild_learning()
+        if self._needed() != needed_before:
+            # States half-collected under the old rule would wait for a part that is no longer (or not yet)
+            # subscribed: drop them (in lockstep the sim then times out once on that state).
+            self._subscribe_needed()
+            self._partial.clear()
 
 
 def main(args=None) -> int:

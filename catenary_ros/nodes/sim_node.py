@@ -342,9 +342,17 @@ class SimNode(Node):
                 f'pass finished: {name}: Fm {d["fm_n"]:.1f} N, sigma {d["sigma_n"]:.1f} N, '
                 f'Fmax {d["max_n"]:.1f} N, Fmin {d["min_n"]:.1f} N, contact loss {d["contact_loss_pct"]:.2f} %, '
                 f'max uplift at support {1000 * d["max_support_uplift_m"]:.1f} mm')
-        self._close_recording()
+        wall = self._rtf.overall()
+        self.get_logger().info(f'pass finished: {self.sim.step_index} steps, {self.sim.time_s:.3f} s simulated, '
+                               f'achieved real-time factor {wall:.3g}' if wall else 'pass finished')
         if self._gate is not None:
             self._gate.cancel()
+            c = self._gate.counters
+            mean_ms = 1000.0 * c.total_wait_s / c.waits if c.waits else 0.0
+            self.get_logger().info(f'lockstep: {c.waits} waits, {c.answered} answered, {c.timeouts} timeouts, '
+                                   f'{c.unattended} without controller, mean wait {mean_ms:.3f} ms, '
+                                   f'max {1000.0 * c.max_wait_s:.1f} ms')
+        self._close_recording()
         if self._run_mode == 'loop':
             self._restart('loop: next pass')
             return

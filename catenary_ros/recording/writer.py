@@ -28,6 +28,7 @@ from .qos import profiles_to_yaml
 
 PROFILE = 'ros2'
 LIBRARY = f'catenary_ros.recording; {_MCAP_LIBRARY}'
+_BATCH = 32   # messages the writer thread handles before it lets other threads run
 _COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
                 'none': CompressionType.NONE}
 
@@ -141,6 +142,8 @@ class McapRecorder:
         self._synced_size = 0
         self._file_first_log_ns: Optional[int] = None
         self._sequence: Dict[int, int] = {}
+        self._splitting = (self.options.split_size_bytes is not None
+                           or self.options.split_duration_s is not None)
         self._open_file(self._base_path)
         self._stop = threading.Event()
         self._worker = None
@@ -311,13 +314,21 @@ class McapRecorder:
 
     def _drain(self) -> None:
         pending = self._pending
+        write_message = self._write_message
+        threaded = self._worker is not None
+        done = 0
         try:
             while pending and self._error is None:
                 command = pending.popleft()
                 if command[0] == 'message':
-                    self._write_message(*command[1:])
+                    write_message(command[1], command[2], command[3], command[4])
                 else:
                     self._apply(command)
+                done += 1
+                if threaded and done % _BATCH == 0:
+                    # Hand the GIL back to the caller's loop now and then: otherwise it may wait
+                    # up to Python's switch interval (5 ms) for a long drain to finish.
+                    time.sleep(0)
             self._flush_if_due()
         except Exception as exc:  # the caller learns about it at its next write()
             self._error = exc
@@ -353,20 +364,22 @@ class McapRecorder:
                                   media_type=media_type, data=data)
 
     def _write_message(self, channel_id, log_time, publish_time, data) -> None:
-        if self._rotate_due(log_time):
+        # The hot path of the writer thread (every message): keep it short.
+        if self._splitting and self._rotate_due(log_time):
             self._rotate()
         if self._file_first_log_ns is None:
             self._file_first_log_ns = log_time
-        sequence = self._sequence.get(channel_id, 0)
-        self._sequence[channel_id] = sequence + 1
-        size_before = self._file.size
-        self._writer.add_message(channel_id=channel_id, log_time=log_time, data=data,
-                                 publish_time=publish_time, sequence=sequence)
-        if self._file.size != size_before:   # mcap closed a full chunk (size bound)
+        sequences = self._sequence
+        sequence = sequences.get(channel_id, 0)
+        sequences[channel_id] = sequence + 1
+        file = self._file
+        size_before = file.size
+        self._writer.add_message(channel_id, log_time, data, publish_time, sequence)
+        if file.size != size_before:   # mcap closed a full chunk (size bound)
             self._chunk_opened_at = None
             self._sync()
-        else:
-            self._note_chunk_content()
+        elif self._chunk_opened_at is None:
+            self._chunk_opened_at = time.monotonic()
 
     def _note_chunk_content(self) -> None:
         if self._chunk_opened_at is None:

@@ -1,0 +1,364 @@
+"""`catenary`: the ROS-free command line of catenary_ros.
+
+    catenary run --config FILE --speed KMH [KMH ...] [--json] [--plot DIR]
+    catenary validate [--config FILE] [--speed KMH ...] [--ranges FILE] [--json]
+    catenary stiffness [--config FILE] [--span N] [--json]
+    catenary wave-speed [--config FILE] [--freq HZ ...] [--json]
+    catenary info|recover|report FILE.mcap           (recording commands)
+
+Exit status: 0 ok, 1 validation failed (validate) or unusable recording,
+2 bad arguments or configuration (one line on stderr, no traceback).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+PACKAGE = "catenary_ros"
+DEFAULT_MODEL = "seed_ktx.yaml"
+DEFAULT_VALIDATION_MODEL = "en50318.yaml"
+DEFAULT_RANGES = "en50318_ranges.yaml"
+
+
+class CliError(Exception):
+    """A user error: printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (no usage dump), exit status 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def package_config(name: str) -> Path:
+    """A file of the package's config/ directory: the installed share
+    directory (ament_index) when there is one, else the source tree."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        candidate = Path(get_package_share_directory(PACKAGE)) / "config" / name
+        if candidate.is_file():
+            return candidate
+    except Exception:  # no ament_index, or the package is not installed: use the source tree
+        pass
+    candidate = Path(__file__).resolve().parent.parent / "config" / name
+    if candidate.is_file():
+        return candidate
+    raise CliError(f"cannot find the package's config/{name} (not installed, no source tree): pass --config FILE")
+
+
+def _warn(text: str) -> None:
+    print(f"warning: {text}", file=sys.stderr)
+
+
+def _load_model(path: str | None, default: str):
+    from .core.config import load_model_config
+    return load_model_config(path if path else package_config(default))
+
+
+def _check_speeds(cfg, speeds) -> None:
+    """Refuse impossible speeds (exit 2); warn about the config's own warnings
+    and speeds above 70 % of the wave speed, once each."""
+    file = cfg.source_path or cfg.name
+    config_speed = cfg.simulation.speed_kmh
+    config_speed_warning = cfg.speed_problems(config_speed)[1]
+    for w in cfg.warnings:
+        if w == config_speed_warning and (speeds is not None and config_speed not in speeds):
+            continue  # about a speed that is not run
+        _warn(f"{file}: {w}")
+    for v in speeds or ():
+        error, warning = cfg.speed_problems(v)
+        if error:
+            raise CliError(f"--speed: {error} ({file})")
+        if warning and not (v == config_speed and warning == config_speed_warning):
+            _warn(f"{file}: --speed {v:g}: {warning}")
+
+
+class _ModelErrors:
+    """Model construction errors (e.g. a line that cannot hold its design
+    profile) are configuration errors: one line naming the file."""
+
+    def __init__(self, cfg):
+        self.file = cfg.source_path or cfg.name
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        if kind is not None and issubclass(kind, (ValueError, ArithmeticError)) and not isinstance(exc, CliError):
+            from .core.config import ConfigError
+            if isinstance(exc, ConfigError):
+                return False
+            raise CliError(f"{self.file}: {exc}") from exc
+        return False
+
+
+def _json_safe(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _fmt(value, spec: str) -> str:
+    return "-" if value is None or (isinstance(value, float) and not math.isfinite(value)) else format(value, spec)
+
+
+# --------------------------------------------------------------------------
+# run
+# --------------------------------------------------------------------------
+RUN_COLUMNS = (  # header, key, scale to the shown unit (None: text), format
+    ("speed", "speed_kmh", 1.0, "g"), ("pantograph", "pantograph", None, ""),
+    ("Fm[N]", "fm_n", 1.0, ".2f"), ("sigma[N]", "sigma_n", 1.0, ".2f"),
+    ("Fm+3s[N]", "stat_max_n", 1.0, ".1f"), ("Fm-3s[N]", "stat_min_n", 1.0, ".1f"),
+    ("max[N]", "max_n", 1.0, ".1f"), ("min[N]", "min_n", 1.0, ".1f"),
+    ("sup.upl[mm]", "max_support_uplift_m", 1000.0, ".1f"), ("loss[%]", "contact_loss_pct", 1.0, ".2f"),
+    ("upl.mean[mm]", "uplift_mean_m", 1000.0, ".1f"), ("upl.sd[mm]", "uplift_sigma_m", 1000.0, ".1f"),
+    ("steps", "steps", None, "d"), ("wall[s]", "wall_s", 1.0, ".1f"),
+)
+PANTOGRAPH_WIDTH = 11
+
+
+def _run_header() -> str:
+    return "  ".join(format(head, f"<{PANTOGRAPH_WIDTH}") if key == "pantograph" else format(head, ">")
+                     for head, key, _, _ in RUN_COLUMNS)
+
+
+def _run_line(row: dict) -> str:
+    cells = []
+    for head, key, scale, spec in RUN_COLUMNS:
+        value = row[key]
+        if key == "pantograph":
+            cells.append(format(str(value), f"<{PANTOGRAPH_WIDTH}"))
+            continue
+        if scale is not None and value is not None:
+            value = float(value) * scale
+        cells.append(format(_fmt(value, spec), f">{len(head)}"))
+    return "  ".join(cells)
+
+
+def cmd_run(args) -> int:
+    from .core.analyses import run_speed
+    cfg = _load_model(args.config, DEFAULT_MODEL)
+    speeds = args.speed if args.speed else [cfg.simulation.speed_kmh]
+    _check_speeds(cfg, speeds if args.speed else None)
+    plot_dir = Path(args.plot) if args.plot else None
+    if plot_dir is not None:
+        try:
+            plot_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise CliError(f"--plot: cannot create {plot_dir}: {exc.strerror or exc}") from None
+    if not args.json:
+        print(f"# {cfg.name} ({cfg.source_path}): statistics over {cfg.analysis.window_m[0]:g}-"
+              f"{cfg.analysis.window_m[1]:g} m, contact force low-pass {cfg.analysis.filter_cutoff_hz:g} Hz")
+        print(_run_header(), flush=True)
+    for v in speeds:
+        with _ModelErrors(cfg):
+            result = run_speed(cfg, v, time_step_s=args.time_step, element_length_m=args.element_length)
+        for row in result.rows:
+            if args.json:
+                print(json.dumps({k: _json_safe(val) for k, val in row.items()}), flush=True)
+            else:
+                print(_run_line(row), flush=True)
+        if plot_dir is not None:
+            from .plots import plot_speed_run
+            for path in plot_speed_run(result, plot_dir, cutoff_hz=cfg.analysis.filter_cutoff_hz, name=cfg.name):
+                print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+# --------------------------------------------------------------------------
+# validate
+# --------------------------------------------------------------------------
+def cmd_validate(args) -> int:
+    from .core.analyses import run_speed
+    from .core.validation import all_pass, compare, load_ranges
+    cfg = _load_model(args.config, DEFAULT_VALIDATION_MODEL)
+    ranges = load_ranges(args.ranges if args.ranges else package_config(DEFAULT_RANGES))
+    speeds = [float(v) for v in args.speed] if args.speed else list(ranges.speeds_kmh)
+    for v in speeds:
+        for q in ranges.quantities:
+            if v not in q.ranges:
+                raise CliError(f"--speed: the reference table {ranges.path} has no ranges at {v:g} km/h "
+                               f"(it has {', '.join(f'{s:g}' for s in sorted(q.ranges))})")
+    _check_speeds(cfg, speeds)
+    runs = []
+    for v in speeds:
+        with _ModelErrors(cfg):
+            runs.append(run_speed(cfg, v))
+    rows = []
+    for k, name in enumerate(p.name for p in cfg.pantographs):
+        rows += compare({run.speed_kmh: run.rows[k] for run in runs}, ranges, pantograph=name)
+    if args.json:
+        for r in rows:
+            print(json.dumps(r.to_dict()))
+    else:
+        print(f"EN 50318 validation of {cfg.name} ({cfg.source_path})")
+        print(f"reference: {ranges.path}")
+        print(f"source: {ranges.source}")
+        if ranges.method:
+            print(f"method: {ranges.method}")
+        print(f"{'speed':>5}  {'pantograph':<11} {'quantity':<36} {'unit':<4} {'model':>8}  {'range':>15}  result")
+        for r in rows:
+            rng = f"{r.low:g} - {r.high:g}"
+            print(f"{r.speed_kmh:>5g}  {r.pantograph:<11} {r.quantity:<36} {r.unit:<4} {_fmt(r.value, '8.2f'):>8}  "
+                  f"{rng:>15}  {'pass' if r.passed else 'FAIL'}")
+        n_pass = sum(r.passed for r in rows)
+        print(f"{n_pass} of {len(rows)} rows pass: {'VALID' if all_pass(rows) else 'NOT VALID'}")
+    return 0 if all_pass(rows) else 1
+
+
+# --------------------------------------------------------------------------
+# stiffness
+# --------------------------------------------------------------------------
+def cmd_stiffness(args) -> int:
+    from .core.analyses import stiffness_along_span
+    cfg = _load_model(args.config, DEFAULT_MODEL)
+    _check_speeds(cfg, ())
+    n_spans = cfg.line.n_spans
+    span = args.span if args.span is not None else (n_spans - 1) // 2 + 1
+    if not 1 <= span <= n_spans:
+        raise CliError(f"--span: {span} is not a span of {cfg.source_path} (1..{n_spans})")
+    if args.points is not None and args.points < 2:
+        raise CliError(f"--points: must be >= 2, got {args.points}")
+    if args.force is not None and not (math.isfinite(args.force) and args.force > 0):
+        raise CliError(f"--force: must be a number > 0 N, got {args.force:g}")
+    with _ModelErrors(cfg):
+        result = stiffness_along_span(cfg, span_index=span - 1, n_points=args.points, force_n=args.force)
+    summary = result.summary()
+    if args.json:
+        print(json.dumps({"config": str(cfg.source_path), "name": cfg.name, "span": span, **summary,
+                          "x_m": result.x_m.tolist(), "position_in_span_m": result.position_in_span_m.tolist(),
+                          "stiffness_n_m": [_json_safe(float(v)) for v in result.stiffness_n_m],
+                          "elasticity_mm_n": result.elasticity_mm_n.tolist(),
+                          "slack_droppers": result.slack_droppers.tolist()}))
+        return 0
+    print(f"# {cfg.name} ({cfg.source_path}): static stiffness of the contact wire, span {span} of {n_spans} "
+          f"({summary['x0_m']:g}-{summary['x1_m']:g} m), probe force {summary['force_n']:g} N")
+    print(f"stiffness min {summary['stiffness_min_n_m']:.0f} N/m at {summary['stiffness_min_at_m']:.2f} m, "
+          f"max {summary['stiffness_max_n_m']:.0f} N/m at {summary['stiffness_max_at_m']:.2f} m (in the span)")
+    print(f"elasticity min {summary['elasticity_min_mm_n']:.4f} mm/N, max {summary['elasticity_max_mm_n']:.4f} mm/N, "
+          f"mean {summary['elasticity_mean_mm_n']:.4f} mm/N")
+    print(f"uniformity U = (emax - emin) / (emax + emin) = {summary['uniformity']:.3f}")
+    print(f"{'x[m]':>8}  {'in span[m]':>10}  {'stiffness[N/m]':>14}  {'elasticity[mm/N]':>16}  {'slack':>5}")
+    for x, xs, k, e, s in zip(result.x_m, result.position_in_span_m, result.stiffness_n_m,
+                              result.elasticity_mm_n, result.slack_droppers):
+        print(f"{x:>8.2f}  {xs:>10.2f}  {_fmt(float(k), '.0f'):>14}  {e:>16.4f}  {s:>5d}")
+    return 0
+
+
+# --------------------------------------------------------------------------
+# wave speed
+# --------------------------------------------------------------------------
+def cmd_wave_speed(args) -> int:
+    from .core.analyses import wave_speed_relation
+    from .core.config import KMH, WAVE_SPEED_WARNING_RATIO
+    cfg = _load_model(args.config, DEFAULT_MODEL)
+    _check_speeds(cfg, ())
+    wire = cfg.contact_wire
+    tension = wire.tension_n if args.tension is None else args.tension
+    ei = wire.bending_stiffness_n_m2 if args.ei is None else args.ei
+    mass = wire.mass_per_length_kg_m if args.mass is None else args.mass
+    for name, value, low in (("--tension", tension, 0.0), ("--mass", mass, 0.0)):
+        if not (math.isfinite(value) and value > low):
+            raise CliError(f"{name}: must be > 0, got {value:g}")
+    if not (math.isfinite(ei) and ei >= 0):
+        raise CliError(f"--ei: must be >= 0, got {ei:g}")
+    if any(not (math.isfinite(f) and f >= 0) for f in args.freq):
+        raise CliError("--freq: frequencies must be >= 0 Hz")
+    table = wave_speed_relation(tension, ei, mass, args.freq)
+    if args.json:
+        for row in table.rows():
+            print(json.dumps(row))
+        return 0
+    c = float(table.string_speed_mps[0]) if len(table.frequency_hz) else math.sqrt(tension / mass)
+    print(f"# contact wire T = {tension:g} N, EI = {ei:g} N m^2, m = {mass:g} kg/m (seed eqs. 1-2)")
+    print(f"# string wave speed sqrt(T/m) = {c:.1f} m/s = {c / KMH:.1f} km/h; "
+          f"{100 * WAVE_SPEED_WARNING_RATIO:.0f} % of it = {WAVE_SPEED_WARNING_RATIO * c / KMH:.1f} km/h (EN 50119)")
+    print(f"{'f[Hz]':>8}  {'string[m/s]':>11}  {'beam[m/s]':>10}  {'beam/string':>11}  {'k string[1/m]':>13}  "
+          f"{'k beam[1/m]':>11}")
+    for r in table.rows():
+        print(f"{r['frequency_hz']:>8g}  {r['string_speed_mps']:>11.2f}  {r['beam_speed_mps']:>10.2f}  "
+              f"{r['beam_to_string']:>11.4f}  {r['string_wave_number_1_m']:>13.4f}  {r['beam_wave_number_1_m']:>11.4f}")
+    return 0
+
+
+# --------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="catenary", description="catenary_ros command line: batch simulation, EN 50318 "
+                     "validation and static analyses of the catenary model (no ROS graph needed), and "
+                     "MCAP recording tools.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    def add_config(p, default):
+        p.add_argument("--config", metavar="FILE", help=f"model YAML (default: the package's config/{default})")
+
+    p = sub.add_parser("run", help="coupled pantograph-catenary runs: contact statistics per speed",
+                       description="Run the coupled simulation once per speed (one pass over the line until "
+                                   "every pantograph has passed the analysed spans) and print the EN 50318 "
+                                   "statistics per pantograph.")
+    add_config(p, DEFAULT_MODEL)
+    p.add_argument("--speed", type=float, nargs="+", metavar="KMH", help="train speed(s) in km/h "
+                   "(default: the config's simulation.speed_kmh)")
+    p.add_argument("--json", action="store_true", help="one JSON object per line per pantograph and speed")
+    p.add_argument("--plot", metavar="DIR", help="write contact force and uplift against position as PNG files")
+    p.add_argument("--time-step", type=float, metavar="S", help="override simulation.time_step_s")
+    p.add_argument("--element-length", type=float, metavar="M", help="override simulation.element_length_m")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("validate", help="EN 50318 reference table: the model's values beside the ranges",
+                       description="Run the model at the reference speeds and compare its statistics with the "
+                                   "EN 50318 acceptance ranges. Exit status 0 only if every row passes.")
+    add_config(p, DEFAULT_VALIDATION_MODEL)
+    p.add_argument("--speed", type=float, nargs="+", metavar="KMH",
+                   help="speeds to check (default: every speed of the table, 250 and 300 km/h)")
+    p.add_argument("--ranges", metavar="FILE", help=f"reference ranges YAML (default: config/{DEFAULT_RANGES})")
+    p.add_argument("--json", action="store_true", help="one JSON object per row")
+    p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("stiffness", help="static stiffness (elasticity) of the contact wire along one span",
+                       description="Static uplift under a point force moved along one span (tension-only "
+                                   "droppers): stiffness N/m, elasticity mm/N and the uniformity coefficient.")
+    add_config(p, DEFAULT_MODEL)
+    p.add_argument("--span", type=int, metavar="N", help="span number, 1-based (default: the middle span)")
+    p.add_argument("--points", type=int, metavar="N", help="evenly spaced probes (default: every mesh node)")
+    p.add_argument("--force", type=float, metavar="N",
+                   help="probe force in N (default: analysis.stiffness_probe_force_n)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_stiffness)
+
+    p = sub.add_parser("wave-speed", help="wave speed of the contact wire, string vs tensioned beam (seed eqs. 1-2)",
+                       description="Phase speed of bending waves on the contact wire against frequency, as a "
+                                   "string (sqrt(T/m)) and as a tensioned beam.")
+    add_config(p, DEFAULT_MODEL)
+    p.add_argument("--tension", type=float, metavar="N", help="override the contact wire's tension")
+    p.add_argument("--ei", type=float, metavar="NM2", help="override the bending stiffness EI")
+    p.add_argument("--mass", type=float, metavar="KG_M", help="override the mass per length")
+    p.add_argument("--freq", type=float, nargs="+", metavar="HZ",
+                   default=[0.0, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0], help="frequencies in Hz")
+    p.add_argument("--json", action="store_true", help="one JSON object per frequency")
+    p.set_defaults(func=cmd_wave_speed)
+
+    from .recording import commands as recording_commands
+    recording_commands.register(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from .core.config import ConfigError
+    try:
+        return int(args.func(args) or 0)
+    except (ConfigError, CliError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # `catenary run ... | head`
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

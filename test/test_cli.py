@@ -1,0 +1,175 @@
+"""The `catenary` command line, run as `python -m catenary_ros ...` in a subprocess (from the source tree)."""
+from __future__ import annotations
+
+import copy
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+SEED = REPO_ROOT / 'config' / 'seed_ktx.yaml'
+REQUIRED_KEYS = {'speed_kmh', 'pantograph', 'fm_n', 'sigma_n', 'stat_max_n', 'stat_min_n', 'max_n', 'min_n',
+                 'max_support_uplift_m', 'contact_loss_pct', 'uplift_mean_m', 'uplift_sigma_m'}
+
+
+def catenary(*args, cwd=None, timeout=120) -> subprocess.CompletedProcess:
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join([str(REPO_ROOT)] + [p for p in [env.get('PYTHONPATH')] if p])
+    return subprocess.run([sys.executable, '-m', 'catenary_ros', *map(str, args)], cwd=cwd or REPO_ROOT, env=env,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def seed_dict() -> dict:
+    return yaml.safe_load(SEED.read_text())
+
+
+def write_config(path: Path, d: dict) -> Path:
+    path.write_text(yaml.safe_dump(d, sort_keys=False))
+    return path
+
+
+@pytest.fixture
+def small_config(tmp_path) -> Path:
+    """The seed line cut to 3 spans with 1 m elements: a run takes about a second."""
+    d = seed_dict()
+    d['line']['n_spans'] = 3
+    d['simulation']['element_length_m'] = 1.0
+    d['analysis']['window_spans'] = [2, 2]
+    return write_config(tmp_path / 'small.yaml', d)
+
+
+def assert_one_line_error(result, *fragments):
+    assert result.returncode == 2, (result.returncode, result.stdout, result.stderr)
+    assert 'Traceback' not in result.stderr, result.stderr
+    lines = [line for line in result.stderr.splitlines() if not line.startswith('warning:')]
+    assert len(lines) == 1, result.stderr
+    for fragment in fragments:
+        assert fragment in lines[0], (fragment, lines[0])
+
+
+def test_help_lists_all_commands():
+    result = catenary('--help')
+    assert result.returncode == 0, result.stderr
+    for command in ('run', 'validate', 'stiffness', 'wave-speed', 'info', 'recover', 'report'):
+        assert command in result.stdout
+
+
+def test_run_json_one_object_per_pantograph_and_speed(tmp_path):
+    d = seed_dict()
+    d['line']['n_spans'] = 3
+    d['simulation']['element_length_m'] = 1.0
+    d['analysis']['window_spans'] = [3, 3]
+    d['train'] = {'pantographs': [{'name': 'front', 'offset_m': 0.0}, {'name': 'rear', 'offset_m': 30.0}]}
+    config = write_config(tmp_path / 'two.yaml', d)
+    result = catenary('run', '--config', config, '--speed', 120, 160, '--json')
+    assert result.returncode == 0, result.stderr
+    rows = [json.loads(line) for line in result.stdout.splitlines()]
+    assert [(r['speed_kmh'], r['pantograph']) for r in rows] == [
+        (120.0, 'front'), (120.0, 'rear'), (160.0, 'front'), (160.0, 'rear')]
+    for r in rows:
+        assert REQUIRED_KEYS <= set(r), REQUIRED_KEYS - set(r)
+        assert isinstance(r['fm_n'], float) and r['fm_n'] > 0 and r['n_samples'] > 0
+    assert rows[0]['fm_n'] != rows[2]['fm_n']
+
+
+def test_run_table_and_plots(small_config, tmp_path):
+    out = tmp_path / 'plots'
+    result = catenary('run', '--config', small_config, '--speed', 150, '--plot', out)
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    header = next(line for line in lines if line.startswith('speed'))
+    assert 'Fm[N]' in header and 'sigma[N]' in header
+    row = lines[lines.index(header) + 1].split()
+    assert row[0] == '150' and row[1] == 'pantograph' and float(row[2]) > 0
+    for name in ('contact_force_150kmh.png', 'uplift_150kmh.png'):
+        data = (out / name).read_bytes()
+        assert data.startswith(b'\x89PNG') and len(data) > 10_000, name
+
+
+def ranges_file(path: Path, speed: float, fm_range) -> Path:
+    table = {'source': 'test table', 'speeds_kmh': [speed], 'quantities': [
+        {'key': 'fm_n', 'quantity': 'mean contact force', 'unit': 'N', 'ranges': {speed: list(fm_range)}},
+        {'key': 'max_support_uplift_m', 'quantity': 'support uplift', 'unit': 'mm', 'scale': 1000.0,
+         'ranges': {speed: [0.0, 1000.0]}}]}
+    path.write_text(yaml.safe_dump(table))
+    return path
+
+
+def test_validate_exit_status_follows_the_rows(small_config, tmp_path):
+    """The real model against a table it meets (exit 0) and one it cannot meet (exit 1)."""
+    ok = catenary('validate', '--config', small_config, '--ranges', ranges_file(tmp_path / 'ok.yaml', 150.0, (1, 1000)))
+    assert ok.returncode == 0, ok.stdout + ok.stderr
+    assert 'FAIL' not in ok.stdout and '2 of 2 rows pass' in ok.stdout
+
+    bad = catenary('validate', '--config', small_config, '--ranges', ranges_file(tmp_path / 'bad.yaml', 150.0, (0, 1)),
+                   '--json')
+    assert bad.returncode == 1, bad.stdout + bad.stderr
+    rows = [json.loads(line) for line in bad.stdout.splitlines()]
+    assert {(r['key'], r['pass']) for r in rows} == {('fm_n', False), ('max_support_uplift_m', True)}
+    fm = next(r for r in rows if r['key'] == 'fm_n')
+    assert fm['value'] > 1 and (fm['low'], fm['high']) == (0, 1)
+
+
+def test_validate_refuses_a_speed_outside_the_table():
+    result = catenary('validate', '--speed', 200)
+    assert_one_line_error(result, '--speed', '200')
+
+
+@pytest.mark.parametrize('change, key', [
+    (lambda d: d['line'].update({'colour': 'red'}), 'line.colour'),
+    (lambda d: d['pantograph']['masses'][1].update({'mass_kg': -6.0}), 'pantograph.masses[1].mass_kg'),
+    (lambda d: d['line']['dropper_positions_m'].__setitem__(-1, 70.0), 'line.dropper_positions_m[8]'),
+    (lambda d: d['simulation'].update({'speed_kmh': 450.0}), 'simulation.speed_kmh'),
+    (lambda d: d['contact_wire'].pop('tension_n'), 'contact_wire.tension_n'),
+])
+def test_bad_config_is_refused_naming_the_key(tmp_path, change, key):
+    d = copy.deepcopy(seed_dict())
+    change(d)
+    config = write_config(tmp_path / 'bad.yaml', d)
+    assert_one_line_error(catenary('run', '--config', config, '--speed', 100), str(config), key)
+
+
+def test_bad_arguments_exit_2_in_one_line():
+    assert_one_line_error(catenary('run', '--speed', 'fast'), '--speed')
+    assert_one_line_error(catenary('run', '--speed', 450), '--speed', 'wave speed')
+    assert_one_line_error(catenary('run', '--speed', -10), '--speed')
+    assert_one_line_error(catenary('run', '--config', 'no/such/file.yaml'), 'no/such/file.yaml')
+    assert_one_line_error(catenary('stiffness', '--span', 11), '--span')
+    assert_one_line_error(catenary('frobnicate'), 'frobnicate')
+
+
+def test_speed_above_70_percent_of_wave_speed_warns(small_config):
+    # the seed's contact wire: sqrt(20000 / 1.33) = 122.6 m/s = 441 km/h; 350 km/h is 79 %
+    result = catenary('run', '--config', small_config, '--speed', 350, '--json')
+    assert result.returncode == 0, result.stderr
+    warnings = [line for line in result.stderr.splitlines() if line.startswith('warning:')]
+    assert len(warnings) == 1 and '70 %' in warnings[0] and '350' in warnings[0], result.stderr
+    assert json.loads(result.stdout.splitlines()[0])['speed_kmh'] == 350.0
+    quiet = catenary('stiffness', '--config', small_config, '--points', 3, '--json')
+    assert quiet.returncode == 0 and 'warning' not in quiet.stderr, quiet.stderr
+
+
+def test_stiffness_command(small_config):
+    result = catenary('stiffness', '--config', small_config, '--span', 2, '--json')
+    assert result.returncode == 0, result.stderr
+    data = json.loads(result.stdout)
+    assert data['span'] == 2 and data['x0_m'] == 63.0 and data['x1_m'] == 126.0
+    assert len(data['stiffness_n_m']) == data['n_points'] == len(data['x_m'])
+    assert data['stiffness_max_n_m'] == max(data['stiffness_n_m']) > data['stiffness_min_n_m'] > 0
+    assert 0 < data['uniformity'] < 1
+    text = catenary('stiffness', '--config', small_config, '--span', 2, '--points', 8)
+    assert text.returncode == 0 and 'uniformity U' in text.stdout
+    assert f"{data['uniformity']:.3f}" in text.stdout
+
+
+def test_wave_speed_command():
+    result = catenary('wave-speed', '--freq', 0, 100, '--json')
+    assert result.returncode == 0, result.stderr
+    rows = [json.loads(line) for line in result.stdout.splitlines()]
+    assert [r['frequency_hz'] for r in rows] == [0.0, 100.0]
+    assert rows[0]['beam_to_string'] == pytest.approx(1.0) and rows[1]['beam_to_string'] > 1.0
