@@ -140,7 +140,6 @@ def _run_line(row: dict) -> str:
 
 
 def cmd_run(args) -> int:
-    from .core.analyses import run_speed
     cfg = _load_model(args.config, DEFAULT_MODEL)
     speeds = args.speed if args.speed else [cfg.simulation.speed_kmh]
     _check_speeds(cfg, speeds if args.speed else None)
@@ -150,6 +149,7 @@ def cmd_run(args) -> int:
             plot_dir.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise CliError(f"--plot: cannot create {plot_dir}: {exc.strerror or exc}") from None
+    from .core.analyses import run_speed  # scipy: imported once the arguments are known to be good
     if not args.json:
         print(f"# {cfg.name} ({cfg.source_path}): statistics over {cfg.analysis.window_m[0]:g}-"
               f"{cfg.analysis.window_m[1]:g} m, contact force low-pass {cfg.analysis.filter_cutoff_hz:g} Hz")
@@ -173,7 +173,6 @@ def cmd_run(args) -> int:
 # validate
 # --------------------------------------------------------------------------
 def cmd_validate(args) -> int:
-    from .core.analyses import run_speed
     from .core.validation import all_pass, compare, load_ranges
     cfg = _load_model(args.config, DEFAULT_VALIDATION_MODEL)
     ranges = load_ranges(args.ranges if args.ranges else package_config(DEFAULT_RANGES))
@@ -184,6 +183,7 @@ def cmd_validate(args) -> int:
                 raise CliError(f"--speed: the reference table {ranges.path} has no ranges at {v:g} km/h "
                                f"(it has {', '.join(f'{s:g}' for s in sorted(q.ranges))})")
     _check_speeds(cfg, speeds)
+    from .core.analyses import run_speed
     runs = []
     for v in speeds:
         with _ModelErrors(cfg):
@@ -214,7 +214,6 @@ def cmd_validate(args) -> int:
 # stiffness
 # --------------------------------------------------------------------------
 def cmd_stiffness(args) -> int:
-    from .core.analyses import stiffness_along_span
     cfg = _load_model(args.config, DEFAULT_MODEL)
     _check_speeds(cfg, ())
     n_spans = cfg.line.n_spans
@@ -225,6 +224,7 @@ def cmd_stiffness(args) -> int:
         raise CliError(f"--points: must be >= 2, got {args.points}")
     if args.force is not None and not (math.isfinite(args.force) and args.force > 0):
         raise CliError(f"--force: must be a number > 0 N, got {args.force:g}")
+    from .core.analyses import stiffness_along_span
     with _ModelErrors(cfg):
         result = stiffness_along_span(cfg, span_index=span - 1, n_points=args.points, force_n=args.force)
     summary = result.summary()

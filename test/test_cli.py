@@ -155,11 +155,11 @@ def test_speed_above_70_percent_of_wave_speed_warns(small_config):
 
 
 def test_stiffness_command(small_config):
-    result = catenary('stiffness', '--config', small_config, '--span', 2, '--json')
+    result = catenary('stiffness', '--config', small_config, '--span', 2, '--points', 8, '--json')
     assert result.returncode == 0, result.stderr
     data = json.loads(result.stdout)
     assert data['span'] == 2 and data['x0_m'] == 63.0 and data['x1_m'] == 126.0
-    assert len(data['stiffness_n_m']) == data['n_points'] == len(data['x_m'])
+    assert len(data['stiffness_n_m']) == data['n_points'] == len(data['x_m']) == 8
     assert data['stiffness_max_n_m'] == max(data['stiffness_n_m']) > data['stiffness_min_n_m'] > 0
     assert 0 < data['uniformity'] < 1
     text = catenary('stiffness', '--config', small_config, '--span', 2, '--points', 8)

@@ -203,8 +203,6 @@ def test_run_speeds_gives_one_row_per_pantograph_and_speed():
         run_speeds(cfg, [1000.0])
 
 
-@pytest.mark.xfail(strict=True, reason='core: single-pass runs place the LAST pantograph at start_position_m, so a '
-                   'spacing longer than the line starts the leading one beyond the line end (reported to the lead)')
 def test_two_pantographs_farther_apart_than_the_line_run_like_one():
     """Each pantograph alone on the line: the same statistics as a single-pantograph run.
 

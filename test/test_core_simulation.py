@@ -70,7 +70,9 @@ def test_set_speed_is_validated_and_keeps_old_value(coarse):
 
 
 def test_single_pass_finishes_at_end_of_line_or_window(coarse):
-    for end, limit in (("window", coarse.analysis.window_m[1]), ("line", coarse.line.length_m)):
+    from catenary_ros.core.simulation import FILTER_MARGIN_S
+    window_end = coarse.analysis.window_m[1] + FILTER_MARGIN_S * 350.0 / 3.6
+    for end, limit in (("window", window_end), ("line", coarse.line.length_m)):
         sim = Simulation(coarse, speed_kmh=350.0, end=end)
         while not sim.finished:
             sim.step()

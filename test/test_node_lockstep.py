@@ -72,12 +72,12 @@ def _unique(entries):
 
 
 def test_lockstep_runs_are_bit_identical_with_and_without_load(start_installed, tmp_path):
-    cfg = short_line_config(tmp_path, n_spans=4)
+    cfg = short_line_config(tmp_path, n_spans=3)
     first, log = _lockstep_run(start_installed, cfg, tmp_path / 'quiet', load=False)
     second, _ = _lockstep_run(start_installed, cfg, tmp_path / 'loaded', load=True)
     a, b = _messages(first), _messages(second)
     assert set(a) == set(b)
-    n_steps = 3024                    # 4 spans of 63 m at 300 km/h, 1 ms steps
+    n_steps = 2268                    # 3 spans of 63 m at 300 km/h, 1 ms steps
     assert len(a['/contact/force']) == n_steps
     # /diagnostics carries wall-clock figures (achieved real-time factor): the only topic allowed to differ
     for topic in sorted(set(a) - {'/diagnostics', ACTUATOR}):

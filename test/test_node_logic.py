@@ -12,7 +12,7 @@ from catenary_ros.nodes.control import ContactForceController, ControllerGains
 from catenary_ros.nodes.lockstep import LockstepGate
 from catenary_ros.nodes.pacing import UNLIMITED, Pacer, RtfMeter
 from catenary_ros.nodes.parameters import (SIM_PARAMETERS, ParamSpec, check_values, publish_every_steps)
-from catenary_ros.nodes.recording_session import file_name, flatten
+from catenary_ros.nodes.recording_session import file_name
 
 
 # ---------------------------------------------------------------------------------------------- actuator
@@ -264,9 +264,7 @@ def test_learning_off_without_period_or_position():
 
 
 # ---------------------------------------------------------------------------------------------- recording names
-def test_flatten_and_file_name():
-    flat = flatten({'a': {'b': 1, 'c': 'x', 'd': [1, 2]}, 'e': None})
-    assert flat == {'a.b': '1', 'a.c': 'x', 'a.d': '[1, 2]', 'e': 'null'}
+def test_recording_file_name():
     name = file_name('seed ktx/1', 300.0, datetime(2025, 1, 2, 3, 4, 5, 678000, tzinfo=timezone.utc))
     assert name == '20250102T030405.678Z_seed_ktx_1_300kmh.mcap'
 

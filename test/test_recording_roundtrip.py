@@ -133,3 +133,47 @@ def test_bad_options_are_refused(tmp_path):
         with pytest.raises(ValueError):
             McapRecorder(str(tmp_path / 'y.mcap'), RecorderOptions(**bad))
     assert not (tmp_path / 'y.mcap').exists()
+
+
+def test_close_from_inside_a_write_like_a_signal_handler(tmp_path):
+    """close() re-entered in the middle of an inline write (a SIGTERM handler's path)."""
+    from std_msgs.msg import Bool
+    from catenary_ros.recording.loader import inspect_recording
+    path = tmp_path / 'sig.mcap'
+    rec = McapRecorder(str(path), RecorderOptions(background=False))
+    rec.register('/flag', Bool, None)
+    original = rec._write_message
+
+    def interrupted(*args):
+        original(*args)
+        rec.close()          # runs while write() is still inside the writer
+    rec._write_message = interrupted
+    rec.write('/flag', Bool(data=True), 1)
+    rec.write('/flag', Bool(data=False), 2)      # after the close: dropped, no exception
+    assert rec.closed and rec.messages_dropped == 1
+    assert inspect_recording(path).message_count == 1
+
+
+def test_close_while_another_thread_writes(tmp_path):
+    import threading
+    from std_msgs.msg import Bool
+    from catenary_ros.recording.loader import inspect_recording
+    path = tmp_path / 'threads.mcap'
+    rec = McapRecorder(str(path), RecorderOptions(chunk_size_bytes=2048))
+    rec.register('/flag', Bool, None)
+    started = threading.Event()
+
+    def writer():
+        k = 0
+        while not rec.closed:
+            rec.write('/flag', Bool(data=bool(k % 2)), k)
+            k += 1
+            if k == 500:
+                started.set()
+    thread = threading.Thread(target=writer)
+    thread.start()
+    assert started.wait(10)
+    rec.close()
+    thread.join(10)
+    info = inspect_recording(path)               # complete and indexed
+    assert 500 <= info.message_count <= rec.messages_written

@@ -54,6 +54,8 @@ MAX_ACTIVE_SET_PASSES = 30
 #: subnormal float range, where the CPU is ~100x slower. A physically
 #: negligible equilibrium offset keeps every value far above that range.
 BACKGROUND_DEFLECTION_M = 1e-20
+#: a 'window' run goes on this long past the analysed spans (20 Hz filter edge)
+FILTER_MARGIN_S = 0.25
 
 
 @dataclass(frozen=True)
@@ -347,7 +349,10 @@ class Simulation:
         self.time_s = 0.0
         self.step_index = 0
         self._origin_m = 0.0
-        self._travel_m = self.cfg.simulation.start_position_m + float(self._offsets.max())
+        # The leading pantograph starts at start_position_m; trailing ones start
+        # behind it, off the line, and join it at x = 0 (in continuous mode the
+        # whole train starts on the line).
+        self._travel_m = self.cfg.simulation.start_position_m + (float(self._offsets.max()) if self.continuous else 0.0)
         self._elements.clear()
         n, nd = m.n_free, len(self._dropper_k)
         self._actuator = np.zeros(self.n_pantographs)
@@ -717,12 +722,17 @@ class Simulation:
 
     @property
     def finished(self) -> bool:
+        """Single pass over: 'line' when the last pantograph reaches the end of
+        the line; 'window' when the last one is past the analysed spans by a
+        margin that keeps the zero-phase filter's edge out of the window."""
         if self.continuous:
             return False
         x = self._mesh_positions()
-        if x.max() >= self.cfg.line.length_m:
-            return True
-        return self.end == "window" and x.min() >= self.window_m[1]
+        length = self.cfg.line.length_m
+        if self.end == "line":
+            return bool(x.min() >= length)
+        margin = FILTER_MARGIN_S * self.speed_mps
+        return bool(x.min() >= min(self.window_m[1] + margin, length))
 
     def wire_profile(self) -> WireProfile:
         m = self.model

@@ -5,7 +5,6 @@ starts and ends; the format itself is the recorder's job.
 """
 from __future__ import annotations
 
-import json
 import re
 from datetime import datetime, timezone
 from pathlib import Path
@@ -17,19 +16,6 @@ PARAMETERS_METADATA = 'catenary_ros.parameters'
 
 class RecordingError(RuntimeError):
     """The recording cannot be started (directory not writable, recorder unavailable, ...)."""
-
-
-def flatten(data: Any, prefix: str = '') -> dict[str, str]:
-    """Nested dicts -> {'dotted.key': text}; strings as they are, everything else as JSON (lists included)."""
-    out: dict[str, str] = {}
-    if isinstance(data, Mapping):
-        for key, value in data.items():
-            out.update(flatten(value, f'{prefix}.{key}' if prefix else str(key)))
-    elif isinstance(data, str):
-        out[prefix] = data
-    else:
-        out[prefix] = json.dumps(data)
-    return out
 
 
 def file_name(config_name: str, speed_kmh: float, now: Optional[datetime] = None) -> str:
@@ -72,9 +58,10 @@ class RunRecording:
             raise RecordingError(f'record_dir {str(self.record_dir)!r}: {exc}') from None
         for topic, msg_type, qos in self.channels:
             rec.register(topic, msg_type, qos)
-        rec.add_metadata(CONFIG_METADATA, flatten(cfg.to_dict()))
-        rec.add_metadata(PARAMETERS_METADATA, {k: v if isinstance(v, str) else json.dumps(v)
-                                               for k, v in parameters.items()})
+        # the recorder package's encoding (dotted keys, JSON values) so its loader decodes it back exactly
+        from catenary_ros.recording.metadata import encode_dict
+        rec.add_metadata(CONFIG_METADATA, encode_dict(cfg.to_dict()))
+        rec.add_metadata(PARAMETERS_METADATA, encode_dict(dict(parameters)))
         source = getattr(cfg, 'source_path', None)
         rec.add_attachment(Path(source).name if source else f'{cfg.name}.yaml', 'application/yaml',
                            cfg.source_text.encode('utf-8'), 0)

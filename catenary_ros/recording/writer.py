@@ -46,7 +46,7 @@ class RecorderOptions:
     compression: str = 'zstd'             # 'zstd', 'lz4' or 'none'
     fsync: bool = True                    # fsync each chunk: the bound holds for power loss
     background: bool = True               # compress and write in a worker thread
-    max_pending_messages: int = 200_000   # write() waits when the worker is this far behind
+    max_pending_messages: int = 10_000    # write() waits when the worker is this far behind
 
     def validate(self) -> None:
         if int(self.chunk_size_bytes) < 1:
@@ -282,6 +282,8 @@ class McapRecorder:
             raise RecordingError(f'{self.path}: recording failed: {self._error}')
 
     def _submit(self, command) -> None:
+        if self._closed:    # e.g. a signal handler closed the file while write() was running
+            return
         self._pending.append(command)
         if self._worker is None:
             self._busy = True
