@@ -319,6 +319,27 @@ def test_bad_parameter_refuses_to_start_with_the_reason(start_installed):
     assert 'Traceback' not in err + out
 
 
+def test_params_file_loads_and_default_model_is_the_installed_seed_line(start_installed, installed_prefix, probe,
+                                                                       wait_until):
+    share = installed_prefix / 'share' / 'catenary_ros' / 'config'
+    sim = start_installed('sim', '--ros-args', '--params-file', str(share / 'sim.yaml'),
+                          '-p', 'record:=false', '-p', 'run_mode:=continuous', '-p', 'tick_period_s:=0.004')
+    wait_until(lambda: _alive(sim) and '/sim' in [f'{ns.rstrip("/")}/{n}' for n, ns in
+                                                  probe.node.get_node_names_and_namespaces()], 20, 'sim up')
+    values = probe.get_parameters('/sim', 'config_file', 'profile_rate_hz', 'tick_period_s', 'record',
+                                  'speed_kmh', 'time_step_s')
+    assert values == [str(share / 'seed_ktx.yaml'), 20.0, 0.004, False, 300.0, 0.001]
+    assert sim.stop()[0] == 0
+
+
+def test_integer_for_a_double_parameter_gets_a_clear_error(start_installed):
+    sim = start_installed('sim', '--ros-args', '-p', 'speed_kmh:=300', '-p', 'record:=false')
+    code, out, err = sim.wait(30)
+    assert code != 0
+    assert 'speed_kmh' in err and 'double' in err and '300.0' in err
+    assert 'Traceback' not in err + out
+
+
 def test_single_run_logs_statistics_and_exits_0_at_end(start_installed, tmp_path):
     from mcap.reader import make_reader
     cfg = short_line_config(tmp_path, n_spans=4)

@@ -167,3 +167,19 @@ def test_cli_info_recover_and_errors(recorded, tmp_path, capsys):
     assert code == 1 and 'exists' in err and err.count('\n') == 1
     code, _, err = _run_cli(['report', str(tmp_path / 'missing.mcap')], capsys)
     assert code == 1 and 'no such file' in err and err.count('\n') == 1
+
+
+def test_catenary_cli_reports_a_foreign_file_in_one_line(tmp_path):
+    """Through the real `catenary` entry point (python -m catenary_ros): no traceback."""
+    import subprocess
+    import sys
+    bad = tmp_path / 'photo.mcap'
+    bad.write_bytes(b'\x89PNG\r\n\x1a\n' + bytes(100))
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env = dict(os.environ, PYTHONPATH=repo + os.pathsep + os.environ.get('PYTHONPATH', ''))
+    for command in ('info', 'report', 'recover'):
+        result = subprocess.run([sys.executable, '-m', 'catenary_ros', command, str(bad)],
+                                capture_output=True, text=True, env=env, timeout=60)
+        assert result.returncode == 1, (command, result.stderr)
+        assert result.stderr.count('\n') == 1 and 'Traceback' not in result.stderr
+        assert str(bad) in result.stderr and 'not an MCAP file' in result.stderr

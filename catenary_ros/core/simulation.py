@@ -39,6 +39,7 @@ from scipy.linalg.blas import daxpy
 from scipy.linalg.lapack import dgesv, dpbtrs
 
 from .banded import BandedSPD
+from .constraints import ConstraintSolver
 from .catenary import CW, DOFS_PER_NODE, MW, CatenaryModel
 from .config import KMH, ModelConfig
 from .integrator import Integrator
@@ -163,13 +164,13 @@ class _History:
         self.capacity, self.ring, self.count = capacity, ring, 0
         self.data = np.zeros((len(self.FIELDS), n_pantographs, capacity))
 
-    def append(self, row: np.ndarray) -> None:
+    def next_column(self) -> int:
+        """Where the next sample goes (fill it with write(), then call advance())."""
         if self.count >= self.capacity and not self.ring:
             grown = np.zeros(self.data.shape[:2] + (2 * self.capacity,))
             grown[:, :, :self.capacity] = self.data
             self.data, self.capacity = grown, 2 * self.capacity
-        self.data[:, :, self.count % self.capacity] = row
-        self.count += 1
+        return self.count % self.capacity
 
     def arrays(self, k: int) -> dict[str, np.ndarray]:
         n = min(self.count, self.capacity)
@@ -223,6 +224,8 @@ class Simulation:
         self.pantograph_names = tuple(p.name for p in cfg.pantographs)
         self.mass_names = tuple(p.mass_names for p in cfg.pantographs)
         self._offsets = np.array([p.offset_m for p in cfg.pantographs])
+        self._offset_list = self._offsets.tolist()
+        self._offset_max = max(self._offset_list)
         if continuous and self._offsets.max() > 0.4 * cfg.line.length_m:
             raise ValueError(f"continuous mode needs the whole train on the line: pantograph spacing "
                              f"{self._offsets.max():g} m is more than 40 % of the {cfg.line.length_m:g} m line")
@@ -230,15 +233,16 @@ class Simulation:
         self._build_pantograph_map()
 
         self._window_nodes = self._measure_window_radius()
+        self._free_nodes = np.flatnonzero(m.free_mask) // DOFS_PER_NODE  # node of every free DOF
         self._node_first_free = np.searchsorted(np.flatnonzero(m.free_mask), DOFS_PER_NODE * np.arange(m.n_nodes))
         self._elements: dict[int, _Element] = {}
         self._md, self._cd = m.dropper_messenger_dof, m.dropper_contact_dof
         self._dropper_response = [self._local_response(np.array([a, b]), np.array([1.0, -1.0]))
                                   for a, b in zip(self._md, self._cd)]
         # D[i, j] = d_i . A^-1 d_j (nonzero only for neighbouring droppers)
-        pairs = np.stack([self._md, self._cd], axis=1)
-        self._dropper_coupling = np.array([[float(np.subtract(*r.at(pair))) for r in self._dropper_response]
-                                           for pair in pairs]) if len(pairs) else np.zeros((0, 0))
+        self._dropper_coupling = np.zeros((len(self._md), len(self._md)))
+        for j, r in enumerate(self._dropper_response):
+            self._dropper_coupling[:, j] = r.at(self._md) - r.at(self._cd)
         self._dropper_k = m.static.dropper_stiffness_n_m
         self._dropper_t0 = m.static.dropper_tension_n
         self._slack_enabled = cfg.droppers.slack_in_compression
@@ -247,6 +251,11 @@ class Simulation:
         self._uses_da = beta_r != 0.0 and it.c5 != 0.0
         self._dropper_e = (-beta_r * it.c1 * self._dropper_k, beta_r * it.c4 * self._dropper_k,
                            beta_r * it.c5 * self._dropper_k)
+        # fast path: weights of F[n], F[n-1] in the right-hand side when y holds A u - F (see _advance_fast)
+        self._load_weights = (self._b[1] + 2.0, self._b[3] + 1.0)
+        self._solver = ConstraintSolver(1.0 / cfg.contact_stiffness_n_m - self._head_compliance, self._dropper_coupling,
+                                        self._dropper_kk, self._dropper_response, self._md, self._cd,
+                                        self._slack_enabled, prescribed_force_n)
 
         self.window_m = cfg.analysis.window_m
         if history_capacity is None:
@@ -303,8 +312,7 @@ class Simulation:
     def _local_response(self, dofs: np.ndarray, loads: np.ndarray) -> _LocalResponse:
         """A^-1 of loads on ``dofs`` (free indices): ``loads`` 1-D is one
         combined load, 2-D one column per load."""
-        m = self.model
-        nodes = np.flatnonzero(m.free_mask)[dofs] // DOFS_PER_NODE
+        nodes = self._free_nodes[dofs]
         start, stop = self._free_range(int(nodes.min()) - self._window_nodes, int(nodes.max()) + self._window_nodes)
         rhs = np.zeros((stop - start,) + loads.shape[1:])
         np.add.at(rhs, dofs - start, loads)
@@ -361,15 +369,19 @@ class Simulation:
         self.v, self.a = np.zeros(n), np.zeros(n)
         self._static_start()
         self._add_background_load()
-        self._contacts = self._contact_points(self._mesh_positions())
+        self._contacts = self._contact_points(self._mesh_positions().tolist())
         # three-level state: u[n-1] = u[n] at rest; A u and M u of both
         self.u_prev = self.u.copy()
         self._loads = self._current_loads()
         self._loads_prev = self._loads
         self._y = self._A @ self.u
+        if self.fast:
+            np.add.at(self._y, self._loads[0], -self._loads[1])
         self._y_prev = self._y.copy()
+        self._rhs_spare = np.empty(n)
         self._Mu = self._M @ self.u
         self._Mu_prev = self._Mu.copy()
+        self._slack_set = self._solver.slack_set(self._slack)
         self._du = self.u[self._md] - self.u[self._cd]
         self._dv = np.zeros(nd)
         self._da = np.zeros(nd)
@@ -428,10 +440,10 @@ class Simulation:
         e = m.element_of(x)
         return m.static_contact_height(e, m.shape_at(e, x))
 
-    def _contact_points(self, x: np.ndarray) -> list[_Contact]:
+    def _contact_points(self, x: list[float]) -> list[_Contact]:
         points = []
         previous = getattr(self, "_contacts", None) or []
-        for k, xk in enumerate(x.tolist()):
+        for k, xk in enumerate(x):
             if self._on_line(xk):
                 el = previous[k].element if k < len(previous) and previous[k].on_line else None
                 if el is None or not el.contains(xk):
@@ -460,82 +472,135 @@ class Simulation:
     # ------------------------------------------------------------------ stepping
     def step(self, actuator_forces_n=0.0) -> StepResult:
         """Advance one time step with the given actuator force(s) on the frame(s)."""
-        if isinstance(actuator_forces_n, (float, int)):
-            if not math.isfinite(actuator_forces_n):
-                raise ValueError("actuator forces must be finite")
-            act = np.full(self.n_pantographs, float(actuator_forces_n))
-        else:
-            act = np.array(np.broadcast_to(np.asarray(actuator_forces_n, dtype=float), (self.n_pantographs,)))
-            if not np.all(np.isfinite(act)):
-                raise ValueError("actuator forces must be finite")
-        it, p = self.integrator, self.panto
-        self._actuator = act
-
-        # 1. predictors
-        if self.fast:
-            b1, b2, b3, b4 = self._b
-            rhs = self._Mu * b1
-            daxpy(self._y, rhs, a=b2)
-            daxpy(self._Mu_prev, rhs, a=b3)
-            daxpy(self._y_prev, rhs, a=b4)
-            dofs, vals = self._loads
-            np.add.at(rhs, dofs, 2.0 * vals)
-            dofs, vals = self._loads_prev
-            np.add.at(rhs, dofs, vals)
-            daxpy(self._background_rhs, rhs)
-        else:
-            af = it.alpha_f
-            alpha_r, beta_r = self._rayleigh
-            z, w = it.history_terms(self.u, self.v, self.a)
-            rhs = self._M @ (z + alpha_r * w) + self._K @ (beta_r * w - af * self.u)
-            if af:
-                dofs, vals = self._loads
-                np.add.at(rhs, dofs, af * vals)
-            rhs += self._background_rhs
-        u_free, info = dpbtrs(self._factor, rhs)
-        if info:
-            raise np.linalg.LinAlgError(f"dpbtrs failed (info={info})")
-
-        f_known = self._constant_forces.copy()
-        f_known[p.bottom] += act
-        s_free = self._phi @ self._panto_state + self._b1 @ f_known + self._b0 @ self._panto_forces
-
-        # 2.-3. contacts and slack droppers at the new positions
-        self._travel_m += self.speed_mps * self.dt
-        x = self._mesh_positions()
-        self._contacts = self._contact_points(x)
-        contact, u_new = self._solve_constraints(u_free, s_free[p.top])
-
-        # 4. superpose and advance
-        self._panto_state = s_free - self._b1_top @ contact
-        self._panto_forces = f_known
-        self._panto_forces[p.top] -= contact
-        self._contact_force = contact
-        du_new = u_new[self._md] - u_new[self._cd]
-        if self.fast:
-            self.u_prev, self.u = self.u, u_new
-            self._loads_prev, self._loads = self._loads, self._current_loads()
-            dofs, vals = self._loads
-            np.add.at(rhs, dofs, vals)
-            self._y_prev, self._y = self._y, rhs
-            self._Mu_prev, self._Mu = self._Mu, self._M @ u_new
-            ddu = du_new - self._du
-            dv_new = it.c1 * ddu - self._dv
-        else:
-            self.v, self.a = it.advance(self.u, self.v, self.a, u_new)
-            self.u_prev, self.u = self.u, u_new
-            self._loads = self._current_loads()
-            dv_new = self.v[self._md] - self.v[self._cd]
-            self._da = self.a[self._md] - self.a[self._cd]
-        self._du, self._dv = du_new, dv_new
+        self._actuator = self._actuator_forces(actuator_forces_n)
+        x = self._advance_fast() if self.fast else self._advance_plain()
         self.step_index += 1
         self.time_s = self.step_index * self.dt
-
         result = self._result(x)
         if self.continuous:
             self._recycle_span_if_due()
         self.last_result = result
         return result
+
+    def _actuator_forces(self, actuator_forces_n) -> np.ndarray:
+        if isinstance(actuator_forces_n, (float, int)):
+            if not math.isfinite(actuator_forces_n):
+                raise ValueError("actuator forces must be finite")
+            return np.full(self.n_pantographs, float(actuator_forces_n))
+        act = np.array(np.broadcast_to(np.asarray(actuator_forces_n, dtype=float), (self.n_pantographs,)))
+        if not np.all(np.isfinite(act)):
+            raise ValueError("actuator forces must be finite")
+        return act
+
+    def _pantograph_predictor(self) -> tuple[np.ndarray, np.ndarray]:
+        """The pantographs' state at t[n+1] without the new contact forces, and
+        the known forces on them."""
+        p = self.panto
+        f_known = self._constant_forces.copy()
+        f_known[p.bottom] += self._actuator
+        s_free = self._phi @ self._panto_state + self._b1 @ f_known + self._b0 @ self._panto_forces
+        return s_free, f_known
+
+    def _advance_position(self) -> list[float]:
+        self._travel_m += self.speed_mps * self.dt
+        return [self._travel_m - offset - self._origin_m for offset in self._offset_list]
+
+    def _advance_pantographs(self, s_free: np.ndarray, f_known: np.ndarray, contact: np.ndarray) -> None:
+        top = self.panto.top
+        self._panto_state = s_free - self._b1_top @ contact
+        self._panto_forces = f_known
+        self._panto_forces[top] -= contact
+        self._contact_force = contact
+
+    def _advance_fast(self) -> list[float]:
+        """One step on the fast path (module docstring): the three-level
+        predictor, in which ``_y`` holds the previous right-hand sides (A u[n]
+        minus the constraint loads F[n], which enter with their own weights),
+        then the ConstraintSolver (constraints.py)."""
+        rhs = self._rhs_spare
+        b1, b2, b3, b4 = self._b
+        np.multiply(self._Mu, b1, out=rhs)
+        daxpy(self._y, rhs, a=b2)
+        daxpy(self._Mu_prev, rhs, a=b3)
+        daxpy(self._y_prev, rhs, a=b4)
+        daxpy(self._background_rhs, rhs)
+        dofs, vals = self._loads  # F[n]: (b2 + 2) F[n] = b2 (A u[n] - y[n]) + 2 F[n]
+        np.add.at(rhs, dofs, self._load_weights[0] * vals)
+        dofs, vals = self._loads_prev
+        np.add.at(rhs, dofs, self._load_weights[1] * vals)
+        u_free, info = dpbtrs(self._factor, rhs)
+        if info:
+            raise np.linalg.LinAlgError(f"dpbtrs failed (info={info})")
+        s_free, f_known = self._pantograph_predictor()
+
+        x = self._advance_position()
+        self._contacts = self._contact_points(x)
+        e_u, e_v, _ = self._dropper_e  # Newmark: the da term is zero
+        t0 = self._dropper_t0 + e_u * self._du + e_v * self._dv
+        if self.prescribed_force_n is not None:
+            in_contact = [c.on_line for c in self._contacts]
+        else:
+            in_contact = [f > 0.0 for f in self._contact_force.tolist()]
+        contact, s, du_new, slack, converged = self._solver.solve(
+            self._contacts, u_free, s_free[self.panto.top], t0, in_contact, self._slack_set)
+        self.active_set_failures += not converged
+        u_new = u_free
+
+        self._advance_pantographs(s_free, f_known, contact)
+        self._slack_set, self._slack = slack, slack.mask
+        self._slack_force = np.zeros(len(self._md))
+        self._slack_force[slack.index] = s
+        self._rhs_spare, self._y_prev, self._y = self._y_prev, self._y, rhs
+        self.u_prev, self.u = self.u, u_new
+        self._loads_prev, self._loads = self._loads, self._fast_loads(contact, s, slack)
+        self._Mu_prev, self._Mu = self._Mu, self._M @ u_new
+        self._dv = self.integrator.c1 * (du_new - self._du) - self._dv
+        self._du = du_new
+        return x
+
+    def _fast_loads(self, contact: np.ndarray, s: np.ndarray, slack) -> tuple[np.ndarray, np.ndarray]:
+        """_current_loads() from the solver's output."""
+        dofs, vals = [], []
+        for k, c in enumerate(self._contacts):
+            if c.on_line and contact[k]:
+                dofs.append(c.element.dofs)
+                vals.append(contact[k] * c.n)
+        if slack.size:
+            dofs.append(slack.load_dofs)
+            vals += [s, -s]
+        if not dofs:
+            return np.zeros(0, dtype=int), np.zeros(0)
+        return np.concatenate(dofs), np.concatenate(vals)
+
+    def _advance_plain(self) -> list[float]:
+        """One step of the one-step generalized-alpha form with the reference
+        constraint solve below (any integrator; the fast path's check)."""
+        it = self.integrator
+        af = it.alpha_f
+        alpha_r, beta_r = self._rayleigh
+        z, w = it.history_terms(self.u, self.v, self.a)
+        rhs = self._M @ (z + alpha_r * w) + self._K @ (beta_r * w - af * self.u)
+        if af:
+            dofs, vals = self._loads
+            np.add.at(rhs, dofs, af * vals)
+        rhs += self._background_rhs
+        u_free, info = dpbtrs(self._factor, rhs)
+        if info:
+            raise np.linalg.LinAlgError(f"dpbtrs failed (info={info})")
+        s_free, f_known = self._pantograph_predictor()
+
+        x = self._advance_position()
+        self._contacts = self._contact_points(x)
+        contact, u_new = self._solve_constraints(u_free, s_free[self.panto.top])
+
+        self._advance_pantographs(s_free, f_known, contact)
+        du_new = u_new[self._md] - u_new[self._cd]
+        self.v, self.a = it.advance(self.u, self.v, self.a, u_new)
+        self.u_prev, self.u = self.u, u_new
+        self._loads = self._current_loads()
+        self._du, self._dv = du_new, self.v[self._md] - self.v[self._cd]
+        self._da = self.a[self._md] - self.a[self._cd]
+        return x
 
     def _solve_constraints(self, u_free: np.ndarray, head_free: np.ndarray):
         """Contact forces and slack-dropper corrections of this step, and the
@@ -679,30 +744,32 @@ class Simulation:
         return contact, s
 
     # ------------------------------------------------------------------ output
-    def _result(self, x: np.ndarray) -> StepResult:
+    def _result(self, x: list[float]) -> StepResult:
         m, p = self.model, self.panto
-        span = self.cfg.line.span_length_m
+        span, n_spans = self.cfg.line.span_length_m, self.cfg.line.n_spans
         n = p.n
         samples = []
-        row = np.zeros((len(_History.FIELDS), self.n_pantographs))
-        x = x.tolist()
+        history = self._history
+        column = history.next_column()
+        forces, actuators = self._contact_force.tolist(), self._actuator.tolist()
+        state = self._panto_state
         for k, name in enumerate(self.pantograph_names):
             c = self._contacts[k]
             uplift = c.wire(self.u)
-            support = int(min(max(round(x[k] / span), 0), self.cfg.line.n_spans))
-            sdof = m.support_contact_dof[support]
-            s_uplift = float(self.u[sdof]) if sdof >= 0 else 0.0
-            sl = slice(p.bottom[k], p.top[k] + 1)
+            support = int(min(max(round(x[k] / span), 0), n_spans))
+            sdof = int(m.support_contact_dof[support])
+            s_uplift = self.u.item(sdof) if sdof >= 0 else 0.0
+            b, t = int(p.bottom[k]), int(p.top[k]) + 1
             position = x[k] + self._origin_m
-            force = float(self._contact_force[k])
+            force = forces[k]
             support_x = support * span + self._origin_m
             samples.append(PantographSample(
                 name=name, position_m=position, contact_force_n=force, in_contact=force > 0.0,
-                on_line=c.on_line, uplift_m=uplift, wire_height_m=c.static_height + uplift, positions_m=self._panto_state[sl].copy(),
-                velocities_mps=self._panto_state[n:2 * n][sl].copy(), actuator_force_n=float(self._actuator[k]),
-                nearest_support_x_m=support_x, nearest_support_uplift_m=s_uplift))
-            row[:, k] = (self.time_s, position, force, uplift, force > 0.0, support_x, s_uplift)
-        self._history.append(row)
+                on_line=c.on_line, uplift_m=uplift, wire_height_m=c.static_height + uplift,
+                positions_m=state[b:t].copy(), velocities_mps=state[n + b:n + t].copy(),
+                actuator_force_n=actuators[k], nearest_support_x_m=support_x, nearest_support_uplift_m=s_uplift))
+            history.data[:, k, column] = (self.time_s, position, force, uplift, force > 0.0, support_x, s_uplift)
+        history.count += 1
         return StepResult(self.time_s, self.step_index, tuple(samples))
 
     def dropper_forces(self) -> np.ndarray:
@@ -727,12 +794,12 @@ class Simulation:
         margin that keeps the zero-phase filter's edge out of the window."""
         if self.continuous:
             return False
-        x = self._mesh_positions()
+        last = self._travel_m - self._offset_max - self._origin_m  # the last pantograph's mesh x
         length = self.cfg.line.length_m
         if self.end == "line":
-            return bool(x.min() >= length)
+            return last >= length
         margin = FILTER_MARGIN_S * self.speed_mps
-        return bool(x.min() >= min(self.window_m[1] + margin, length))
+        return last >= min(self.window_m[1] + margin, length)
 
     def wire_profile(self) -> WireProfile:
         m = self.model
@@ -817,7 +884,7 @@ class Simulation:
         self._du, self._dv, self._da = (moved_droppers(a) for a in (self._du, self._dv, self._da))
         self._origin_m += line.span_length_m
         self._elements.clear()
-        self._contacts = self._contact_points(self._mesh_positions())
+        self._contacts = self._contact_points(self._mesh_positions().tolist())
         # The force records of the last two steps belong to the shifted mesh:
         # rebuild them there (dofs move with the shift; loads that fall off are dropped).
         self._loads = self._shift_loads(self._loads, shift)

@@ -16,6 +16,7 @@ LIVE = 'live'          # at once, while running
 ON_RESET = 'reset'     # at the next reset (service `reset`, or the restart of a pass in loop mode)
 
 RUN_MODES = ('single', 'loop', 'continuous')
+ROS_TYPE_NAMES = {str: 'string', float: 'double', int: 'integer', bool: 'bool'}
 
 
 class ParameterError(ValueError):
@@ -229,7 +230,7 @@ def declare(node, spec: ParamSpec, default: Any = None) -> Any:
         param = node.declare_parameter(spec.name, value, _descriptor(spec))
     except InvalidParameterTypeException as exc:
         hint = ' (write it with a decimal point, e.g. 300.0)' if spec.type is float else ''
-        raise ParameterError(f'parameter {spec.name}: must be of type {spec.type.__name__}{hint}: {exc}') \
+        raise ParameterError(f'parameter {spec.name}: must be a {ROS_TYPE_NAMES[spec.type]}{hint}: {exc}') \
             from None
     except InvalidParameterValueException as exc:
         raise ParameterError(f'parameter {spec.name}: {exc}') from None

@@ -7,8 +7,8 @@ import json
 import os
 import sys
 
-from .loader import RecordingFileError, inspect_recording
-from .qos import QoSYamlError, profiles_from_yaml
+# The recording modules (mcap, rclpy) are imported by the handlers, so `catenary` starts, and
+# its other subcommands work, without them.
 
 
 def register(subparsers) -> None:
@@ -46,6 +46,7 @@ def _error(text: str) -> int:
 
 
 def _qos_text(metadata: dict) -> str:
+    from .qos import QoSYamlError, profiles_from_yaml
     try:
         profiles = profiles_from_yaml(metadata.get('offered_qos_profiles', ''))
     except QoSYamlError as exc:
@@ -72,6 +73,7 @@ def info_dict(info) -> dict:
 
 
 def cmd_info(args) -> int:
+    from .loader import RecordingFileError, inspect_recording
     try:
         info = inspect_recording(args.file)
     except RecordingFileError as exc:
@@ -107,6 +109,7 @@ def cmd_recover(args) -> int:
 
 
 def cmd_report(args) -> int:
+    from .loader import RecordingFileError
     from .report import ReportError, build_report
     try:
         report = build_report(args.file, out_dir=args.out, window_m=args.window,
