@@ -19,11 +19,18 @@ from typing import Optional
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
-def ros_environment() -> dict:
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = env.get('CATENARY_BENCH_DOMAIN_ID', str(10 + os.getpid() % 90))
+def _local_dds(env) -> None:
+    env['ROS_DOMAIN_ID'] = os.environ.get('CATENARY_BENCH_DOMAIN_ID', str(10 + os.getpid() % 90))
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env.pop('ROS_LOCALHOST_ONLY', None)
+
+
+_local_dds(os.environ)   # this process too (its diagnostics watcher): before rclpy is initialised
+
+
+def ros_environment() -> dict:
+    env = dict(os.environ)
+    _local_dds(env)
     env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
     env['PYTHONPATH'] = os.pathsep.join(p for p in (str(REPO_ROOT), env.get('PYTHONPATH', '')) if p)
     env['PYTHONUNBUFFERED'] = '1'
@@ -116,7 +123,10 @@ def single_pass(sim_params: dict, controller_params: Optional[dict] = None, time
             start('controller', command('controller') + ros_args(**controller_params))
         sim = start('sim', command('sim') + ros_args(**params))
         deadline = time.monotonic() + timeout_s
+        first_report_by = time.monotonic() + 60.0
         while True:
+            if not watch.latest and time.monotonic() > first_report_by:
+                raise TimeoutError('no /diagnostics from the sim within 60 s')
             stepping = watch.latest.get('stepping')
             if stepping and stepping.get('state') == 'finished':
                 break

@@ -283,3 +283,58 @@ def test_topic_namespace_per_pantograph_and_stamps():
     t = 7_123_456_789
     assert m.stamp_to_ns(m.stamp(t)) == t
     assert m.sim_time_ns(7560 * 0.001) == 7_560_000_000
+
+
+# ---------------------------------------------------------------------------------------------- state assembly
+def test_state_assembler_releases_complete_states_in_stamp_order():
+    from catenary_ros.nodes.pairing import StateAssembler
+    a = StateAssembler({'force', 'x'})
+    a.add('force', 1, 'f1')      # the force topic runs ahead of the x topic (each topic is in order)
+    a.add('force', 2, 'f2')
+    a.add('force', 3, 'f3')
+    assert a.ready() == []
+    a.add('x', 1, 'x1')
+    a.add('x', 2, 'x2')
+    assert a.ready() == [(1, {'force': 'f1', 'x': 'x1'}), (2, {'force': 'f2', 'x': 'x2'})]
+    assert a.pending == 1 and a.dropped == 0
+    a.add('x', 3, 'x3')
+    assert a.ready() == [(3, {'force': 'f3', 'x': 'x3'})]
+
+
+def test_state_assembler_drops_a_state_whose_part_was_lost():
+    from catenary_ros.nodes.pairing import StateAssembler
+    a = StateAssembler({'force', 'x'})
+    a.add('force', 1, 'f1')      # x1 lost in a keep-last queue
+    a.add('force', 2, 'f2')
+    assert a.ready() == []       # x may still come
+    a.add('x', 2, 'x2')          # the x topic is past stamp 1: x1 will never come
+    assert a.ready() == [(2, {'force': 'f2', 'x': 'x2'})]
+    assert a.dropped == 1
+
+
+def test_state_assembler_reset_discards_the_old_run_and_ignores_unused_parts():
+    from catenary_ros.nodes.pairing import StateAssembler
+    a = StateAssembler({'force', 'x'})
+    a.add('v', 5, 'ignored')
+    a.add('force', 900, 'old')   # x900 still in flight when the sim is reset
+    a.add('force', 1, 'new1')    # time went back
+    a.add('x', 900, 'old x')     # the old run's last x arrives late ...
+    a.add('x', 1, 'x1')          # ... then the new run's
+    assert a.ready() == [(1, {'force': 'new1', 'x': 'x1'})]
+    single = StateAssembler({'force'})
+    single.add('force', 3, 'f3')
+    assert single.ready() == [(3, {'force': 'f3'})]
+
+
+# ---------------------------------------------------------------------------------------------- docs in sync
+def test_every_parameter_is_documented():
+    from pathlib import Path
+    doc = (Path(__file__).resolve().parents[1] / 'docs' / 'node.md').read_text()
+    names = list(SIM_PARAMETERS)
+    try:
+        from catenary_ros.nodes.controller_node import CONTROLLER_PARAMETERS
+        names += list(CONTROLLER_PARAMETERS)
+    except ImportError:       # no rclpy in this environment: the sim table is still checked
+        pass
+    missing = [n for n in names if f'| `{n}` |' not in doc]
+    assert not missing, f'docs/node.md lacks rows for {missing}'

@@ -198,7 +198,7 @@ def test_non_finite_commands_rejected_and_counted(start_installed, probe, wait_u
     assert 'non-finite actuator command rejected' in sim.result[2] + sim.result[1]
 
 
-def test_runtime_parameters_take_effect_and_bad_values_are_refused(start_installed, probe, wait_until):
+def test_runtime_parameters_take_effect_and_bad_values_are_refused(start_installed, probe, wait_until, tmp_path):
     sim = _sim(start_installed, run_mode='continuous', real_time_factor=1.0, publish_rate_hz=200.0)
     panhead = probe.collect('/pantograph/panhead_height', PointStamped)
     joints = probe.collect('/pantograph/joint_states', JointState)
@@ -236,6 +236,20 @@ def test_runtime_parameters_take_effect_and_bad_values_are_refused(start_install
     wait_until(lambda: joints[-1].effort[0] == -20.0, 10, 'command clipped to -20 N')
     wait_until(lambda: diags and int(diag_values(diags[-1], ': pantograph pantograph')['commands_clipped']) > 0,
                10, 'clipped commands counted')
+
+    # the model file: checked at once (a bad one refused), used from the next reset
+    broken = short_line_config(tmp_path, name='broken_model')
+    broken.write_text(broken.read_text().replace('tension_n: 20000.0', 'tension_n: -1.0'))
+    (res,) = probe.set_parameters('/sim', config_file=str(broken))
+    assert not res.successful and 'broken_model.yaml' in res.reason
+    other = short_line_config(tmp_path, n_spans=3, name='three_spans')
+    (ok,) = probe.set_parameters('/sim', config_file=str(other))
+    assert ok.successful, ok.reason
+    model = lambda: diags and diag_values(diags[-1], ': stepping')['model']  # noqa: E731
+    wait_until(lambda: model() == 'seed_ktx', 10, 'old model still running')
+    assert probe.call(Trigger, '/reset', Trigger.Request()).success
+    wait_until(lambda: model() == 'three_spans', 10, 'new model after reset')
+
     code, out, err = sim.stop()
     assert code == 0
     assert 'parameter change refused' in out + err
@@ -399,3 +413,24 @@ def test_several_pantographs_get_a_namespace_each(start_installed, probe, wait_u
     wait_until(lambda: trail[-1].effort[0] == 25.0, 10, 'trailing pantograph actuated')
     assert lead[-1].effort[0] == 0.0                   # the other one untouched
     assert sim.stop()[0] == 0
+
+
+def test_loop_mode_restarts_at_the_end_of_the_line_with_a_new_recording(start_installed, probe, wait_until,
+                                                                         tmp_path):
+    cfg = short_line_config(tmp_path, n_spans=2)          # 126 m: 1.512 s per pass at 300 km/h
+    sim = _sim(start_installed, config_file=str(cfg), run_mode='loop', real_time_factor=0.0,
+               publish_rate_hz=100.0, record=True, record_dir=str(tmp_path / 'rec'))
+    forces = probe.collect('/contact/force', WrenchStamped, depth=5000)
+
+    def passes():
+        stamps = [stamp_ns(m.header) for m in forces]
+        return sum(1 for a, b in zip(stamps, stamps[1:]) if b < a)
+
+    wait_until(lambda: _alive(sim) and passes() >= 2, 30, 'two restarts')
+    stamps = [stamp_ns(m.header) for m in forces]
+    restart = next(i for i in range(1, len(stamps)) if stamps[i] < stamps[i - 1])
+    assert stamps[restart - 1] == pytest.approx(1.51e9, abs=0.02e9)   # the end of the line ...
+    assert stamps[restart] == 10 * DT_NS                               # ... then the first state again
+    assert sim.stop()[0] == 0
+    files = sorted((tmp_path / 'rec').glob('*.mcap'))
+    assert len(files) >= 3                                             # one file per pass

@@ -115,27 +115,93 @@ class ConstraintSolver:
         forces at zero elongation change (t = t0 + kk du); in_contact, slack: the
         previous step's sets. Returns (contact forces, s on slack.index, dropper
         elongations du with all forces, slack set, converged)."""
+        du_free = u_free[self.md]
+        du_free -= u_free[self.cd]
+        if len(contacts) == 1 and self.prescribed_force_n is None:
+            force, s, du_new, slack, converged = self._solve_single(contacts[0], u_free, float(head_free[0]), t0,
+                                                                    in_contact[0], slack, du_free)
+        else:
+            force, s, du_new, slack, converged = self._solve_general(contacts, u_free, head_free, t0, in_contact,
+                                                                     slack, du_free)
+        self._superpose(contacts, force, s, slack, u_free)
+        return force, s, du_new, slack, converged
+
+    def _solve_single(self, c, u_free, head, t0, in_contact: bool, slack: SlackSet, du_free):
+        """The active-set loop for one pantograph under the contact law (the
+        common case), in scalars where the general loop has small matrices."""
         kk = self.kk
-        du_free = u_free[self.md] - u_free[self.cd]
+        tension_free = kk * du_free
+        tension_free += t0
+        coupling = np.zeros(len(kk))
+        a, r = self.contact_diag[0], head
+        if c.on_line:
+            el, n = c.element, c.n
+            a += float(n.dot(el.self_block.dot(n)))
+            r = r - c.static_height - float(n.dot(u_free[el.dofs]))
+            coupling[el.near_droppers] = el.dropper_coupling.dot(n)
+        converged = False
+        for _ in range(MAX_ACTIVE_SET_PASSES):
+            p = 0.0
+            if slack.size:
+                s = slack.binv.dot(tension_free[slack.index])  # with P = 0
+                q = coupling[slack.index]
+                if in_contact:
+                    y_c = slack.binv_kk.dot(q)
+                    p = (r - float(q.dot(s))) / (a + float(q.dot(y_c)))
+                    y_c *= p
+                    s += y_c
+                du_new = coupling * p
+                du_new += du_free
+                du_new += slack.coupling.dot(s)
+                gap = r - float(q.dot(s))
+            else:
+                s = _EMPTY
+                if in_contact:
+                    p = r / a
+                du_new = coupling * p
+                du_new += du_free
+                gap = r
+            new_contact = p > 0.0 if in_contact else gap > 0.0
+            if self.slack_enabled:
+                tension = kk * du_new
+                tension += t0
+                new_slack = self.slack_set(tension < 0.0)
+            else:
+                new_slack = slack
+            if new_slack is slack and new_contact == in_contact:
+                converged = True
+                break
+            in_contact, slack = new_contact, new_slack
+        return np.array([p]), s, du_new, slack, converged
+
+    def _solve_general(self, contacts, u_free, head_free, t0, in_contact, slack, du_free):
+        """The active-set loop for any number of pantographs (and prescribed forces)."""
+        kk = self.kk
         diag, rhs, coupling = self._contact_terms(contacts, u_free, head_free)
         cross = self._cross_terms(contacts) if len(contacts) > 1 else None
         prescribed = self.prescribed_force_n is not None
         if prescribed:  # known forces: they go into the dropper side's right-hand side
             known = np.array([self.prescribed_force_n if c.on_line else 0.0 for c in contacts])
-            du_free = du_free + known @ coupling
+            du_free += known.dot(coupling)
         tension_free = kk * du_free
         tension_free += t0
         converged = False
         for _ in range(MAX_ACTIVE_SET_PASSES):
             if prescribed:
-                force, s = known, (slack.binv @ tension_free[slack.index] if slack.size else _EMPTY)
+                force, s = known, (slack.binv.dot(tension_free[slack.index]) if slack.size else _EMPTY)
                 du_new = du_free.copy()
             else:
                 force, s = self._solve_active(in_contact, slack, diag, rhs, coupling, cross, tension_free)
-                du_new = du_free + force @ coupling
+                du_new = force.dot(coupling)
+                du_new += du_free
             if slack.size:
-                du_new += slack.coupling @ s
-            new_slack = self.slack_set(t0 + kk * du_new < 0.0) if self.slack_enabled else slack
+                du_new += slack.coupling.dot(s)
+            if self.slack_enabled:
+                tension = kk * du_new
+                tension += t0
+                new_slack = self.slack_set(tension < 0.0)
+            else:
+                new_slack = slack
             new_contact = in_contact if prescribed else self._contact_test(in_contact, force, s, slack, rhs,
                                                                            coupling, cross)
             if new_slack is slack and new_contact == in_contact:
@@ -143,7 +209,6 @@ class ConstraintSolver:
                 break
             in_contact, slack = new_contact, new_slack
         # (not converged: the last solve is kept as it is, a consistent pair of sets and forces)
-        self._superpose(contacts, force, s, slack, u_free)
         return force, s, du_new, slack, converged
 
     @staticmethod
@@ -151,9 +216,9 @@ class ConstraintSolver:
         for k, c in enumerate(contacts):
             if c.on_line and force[k]:
                 r = c.response
-                u[r.start:r.start + r.values.shape[0]] += r.values @ (force[k] * c.n)
+                u[r.start:r.start + r.values.shape[0]] += r.values.dot(force[k] * c.n)
         for start, stop, cols, h in slack.patches:
-            u[start:stop] += h @ s[cols]
+            u[start:stop] += h.dot(s[cols])
 
     def _contact_terms(self, contacts, u_free, head_free):
         """a_k, r_k and c_k (full dropper length) of every pantograph."""
@@ -163,9 +228,9 @@ class ConstraintSolver:
         for k, c in enumerate(contacts):
             if c.on_line:
                 el, n = c.element, c.n
-                diag[k] += float(n @ el.self_block @ n)
-                rhs[k] = rhs[k] - c.static_height - float(n @ u_free[el.dofs])
-                coupling[k, el.near_droppers] = el.dropper_coupling @ n
+                diag[k] += float(n.dot(el.self_block.dot(n)))
+                rhs[k] = rhs[k] - c.static_height - float(n.dot(u_free[el.dofs]))
+                coupling[k, el.near_droppers] = el.dropper_coupling.dot(n)
         return diag, rhs, coupling
 
     @staticmethod
@@ -192,7 +257,7 @@ class ConstraintSolver:
         the Schur complement on the contacts."""
         force = np.zeros(len(diag))
         active = [k for k, on in enumerate(in_contact) if on]
-        y_t = slack.binv @ tension_free[slack.index] if slack.size else _EMPTY
+        y_t = slack.binv.dot(tension_free[slack.index]) if slack.size else _EMPTY
         if not active:
             return force, y_t
         if len(active) == 1:
@@ -201,10 +266,12 @@ class ConstraintSolver:
                 force[k] = rhs[k] / diag[k]
                 return force, _EMPTY
             q = coupling[k, slack.index]
-            y_c = slack.binv_kk @ q
-            p = (rhs[k] - q @ y_t) / (diag[k] + q @ y_c)
+            y_c = slack.binv_kk.dot(q)
+            p = (rhs[k] - float(q.dot(y_t))) / (diag[k] + float(q.dot(y_c)))
             force[k] = p
-            return force, y_t + p * y_c
+            y_c *= p
+            y_c += y_t
+            return force, y_c
         a = np.diag(np.array(diag)[active]) + cross[np.ix_(active, active)]
         r = np.array(rhs)[active]
         if slack.size:
@@ -230,6 +297,6 @@ class ConstraintSolver:
             if cross is not None:
                 gap -= float(cross[k] @ force)
             if slack.size:
-                gap -= float(coupling[k, slack.index] @ s)
+                gap -= float(coupling[k, slack.index].dot(s))
             new.append(gap > 0.0)
         return new

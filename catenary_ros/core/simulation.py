@@ -40,7 +40,7 @@ from scipy.linalg.lapack import dgesv, dpbtrs
 
 from .banded import BandedSPD
 from .constraints import ConstraintSolver
-from .catenary import CW, DOFS_PER_NODE, MW, CatenaryModel
+from .catenary import CT, CW, DOFS_PER_NODE, MW, CatenaryModel
 from .config import KMH, ModelConfig
 from .integrator import Integrator
 from .pantograph import PantographSystem
@@ -49,6 +49,8 @@ from .statistics import ContactStatistics, contact_statistics
 #: relative size below which a local response is taken as zero
 LOCAL_RESPONSE_TOLERANCE = 1e-15
 MAX_ACTIVE_SET_PASSES = 30
+#: fast path: contact elements whose local responses are computed together
+ELEMENT_BATCH = 16
 #: Static deflection [m] of a tiny constant background load kept on the wires.
 #: Implicit solves spread exponentially decaying tails ahead of every
 #: disturbance; on an undisturbed (all-zero) line those tails reach the
@@ -125,9 +127,12 @@ class _Element:
         self.dofs = dofs[self.valid]
         self.static = static[self.valid]
         self.response = response  # _LocalResponse with one column per valid DOF
-        self.self_block = response.at(self.dofs)
         start, stop = response.start, response.start + response.values.shape[0]
-        near = np.flatnonzero((dropper_md >= start) & (dropper_md < stop) & (dropper_cd >= start) & (dropper_cd < stop))
+        self.self_block = response.values[self.dofs - start]  # (the window holds the element's own DOFs)
+        # Droppers are numbered along the line with md < cd, both increasing: the
+        # ones with both DOFs in the window are a contiguous range.
+        lo, hi = np.searchsorted(dropper_md, start), np.searchsorted(dropper_cd, stop)
+        near = np.arange(lo, max(lo, hi))
         self.near_droppers = near
         self.dropper_coupling = response.values[dropper_md[near] - start] - response.values[dropper_cd[near] - start]
 
@@ -225,7 +230,7 @@ class Simulation:
         self.mass_names = tuple(p.mass_names for p in cfg.pantographs)
         self._offsets = np.array([p.offset_m for p in cfg.pantographs])
         self._offset_list = self._offsets.tolist()
-        self._offset_max = max(self._offset_list)
+        self._offset_min, self._offset_max = min(self._offset_list), max(self._offset_list)
         if continuous and self._offsets.max() > 0.4 * cfg.line.length_m:
             raise ValueError(f"continuous mode needs the whole train on the line: pantograph spacing "
                              f"{self._offsets.max():g} m is more than 40 % of the {cfg.line.length_m:g} m line")
@@ -237,6 +242,8 @@ class Simulation:
         self._node_first_free = np.searchsorted(np.flatnonzero(m.free_mask), DOFS_PER_NODE * np.arange(m.n_nodes))
         self._elements: dict[int, _Element] = {}
         self._md, self._cd = m.dropper_messenger_dof, m.dropper_contact_dof
+        if not (np.all(np.diff(self._md) > 0) and np.all(np.diff(self._cd) > 0) and np.all(self._cd > self._md)):
+            raise AssertionError("dropper DOFs are expected in order along the line (see _Element)")
         self._dropper_response = [self._local_response(np.array([a, b]), np.array([1.0, -1.0]))
                                   for a, b in zip(self._md, self._cd)]
         # D[i, j] = d_i . A^-1 d_j (nonzero only for neighbouring droppers)
@@ -287,6 +294,7 @@ class Simulation:
         self._b1 = np.array([step(zero3, np.eye(n)[i], zero) for i in range(n)]).T
         self._b0 = np.array([step(zero3, zero, np.eye(n)[i]) for i in range(n)]).T
         self._b1_top = self._b1[:, p.top]
+        self._panto_map = np.hstack([self._phi, self._b1, self._b0])  # fast path: one product
         # head height response to its own unit contact force (pushes the head down)
         self._head_compliance = -self._b1[p.top, p.top]
 
@@ -321,6 +329,9 @@ class Simulation:
 
     def _element(self, index: int) -> _Element:
         el = self._elements.get(index)
+        if el is None and self.fast:
+            self._build_elements_ahead(index)
+            el = self._elements[index]
         if el is None:
             m = self.model
             dofs = m.contact_dofs(index)
@@ -332,6 +343,37 @@ class Simulation:
                           self._local_response(valid, np.eye(len(valid))), self._md, self._cd)
             self._elements[index] = el
         return el
+
+    def _build_elements_ahead(self, first: int) -> None:
+        """Fast path: build elements first .. first + ELEMENT_BATCH - 1 together
+        (the contact point moves forward through them): one local factor and
+        one solve for all their DOFs on the joint window instead of one per
+        element. Each element keeps its usual window, cut from the joint one;
+        the values differ from the one-at-a-time build only by the window
+        truncation (below LOCAL_RESPONSE_TOLERANCE), i.e. at round-off."""
+        m = self.model
+        last = min(first + ELEMENT_BATCH, m.n_nodes - 1)  # elements first .. last-1, nodes first .. last
+        nodes = np.arange(first, last + 1)
+        dofs = m.free_index[(DOFS_PER_NODE * nodes[:, None] + np.array([CW, CT])).ravel()]  # w, theta per node
+        column = np.cumsum(dofs >= 0) - 1  # column of each valid DOF in the joint solve
+        valid = dofs[dofs >= 0]
+        start, stop = self._free_range(first - self._window_nodes, last + self._window_nodes)
+        rhs = np.zeros((stop - start, len(valid)))
+        rhs[valid - start, np.arange(len(valid))] = 1.0
+        joint = self._effective.local_solve(start, stop, rhs)
+        st = m.static
+        statics = np.stack([st.contact_w[first:last + 1], st.contact_theta[first:last + 1]], axis=1).ravel()
+        for e in range(first, last):
+            if e in self._elements:
+                continue
+            i = 2 * (e - first)
+            edofs = dofs[i:i + 4]
+            # the element's own window (as in the one-at-a-time build; clipped to the line at its ends)
+            e_start, e_stop = self._free_range(e - self._window_nodes, e + 1 + self._window_nodes)
+            cols = column[i:i + 4][edofs >= 0]
+            response = _LocalResponse(e_start, np.ascontiguousarray(joint[e_start - start:e_stop - start, cols]))
+            self._elements[e] = _Element(e, float(m.x[e]), float(m.element_lengths[e]), edofs, statics[i:i + 4],
+                                         response, self._md, self._cd)
 
     # ------------------------------------------------------------------ control
     @property
@@ -531,10 +573,12 @@ class Simulation:
         u_free, info = dpbtrs(self._factor, rhs)
         if info:
             raise np.linalg.LinAlgError(f"dpbtrs failed (info={info})")
-        s_free, f_known = self._pantograph_predictor()
+        f_known = self._constant_forces.copy()
+        f_known[self.panto.bottom] += self._actuator
+        s_free = self._panto_map.dot(np.concatenate((self._panto_state, f_known, self._panto_forces)))
 
         x = self._advance_position()
-        self._contacts = self._contact_points(x)
+        self._contacts = self._contact_points_fast(x)
         e_u, e_v, _ = self._dropper_e  # Newmark: the da term is zero
         t0 = self._dropper_t0 + e_u * self._du + e_v * self._dv
         if self.prescribed_force_n is not None:
@@ -546,7 +590,10 @@ class Simulation:
         self.active_set_failures += not converged
         u_new = u_free
 
-        self._advance_pantographs(s_free, f_known, contact)
+        self._panto_state = s_free - self._b1_top.dot(contact)
+        f_known[self.panto.top] -= contact
+        self._panto_forces = f_known
+        self._contact_force = contact
         self._slack_set, self._slack = slack, slack.mask
         self._slack_force = np.zeros(len(self._md))
         self._slack_force[slack.index] = s
@@ -557,6 +604,21 @@ class Simulation:
         self._dv = self.integrator.c1 * (du_new - self._du) - self._dv
         self._du = du_new
         return x
+
+    def _contact_points_fast(self, x: list[float]) -> list[_Contact]:
+        """_contact_points() for the fast path (same points, fewer numpy calls)."""
+        points = []
+        length = self.cfg.line.length_m
+        for xk, previous in zip(x, self._contacts):
+            if 0.0 <= xk <= length:
+                el = previous.element
+                if el is None or not el.x0 <= xk < el.x0 + el.length:
+                    el = self._element(self.model.element_of(xk))
+                n = el.shape(xk)
+                points.append(_Contact(True, el, n, float(n.dot(el.static)), el.response))
+            else:
+                points.append(_Contact(False))
+        return points
 
     def _fast_loads(self, contact: np.ndarray, s: np.ndarray, slack) -> tuple[np.ndarray, np.ndarray]:
         """_current_loads() from the solver's output."""
@@ -859,7 +921,7 @@ class Simulation:
         line plus one span, drop the rear span and append an undisturbed one
         ahead (zero dynamic displacement: the static equilibrium)."""
         line = self.cfg.line
-        if self._mesh_positions().max() < (line.n_spans // 2 + 1) * line.span_length_m:
+        if self._travel_m - self._offset_min - self._origin_m < (line.n_spans // 2 + 1) * line.span_length_m:
             return
         m = self.model
         shift = DOFS_PER_NODE * m.nodes_per_span
@@ -883,12 +945,16 @@ class Simulation:
         self._slack, self._slack_force = moved_droppers(self._slack), moved_droppers(self._slack_force)
         self._du, self._dv, self._da = (moved_droppers(a) for a in (self._du, self._dv, self._da))
         self._origin_m += line.span_length_m
-        self._elements.clear()
+        # (the element cache stays: it belongs to the mesh, which does not move)
         self._contacts = self._contact_points(self._mesh_positions().tolist())
         # The force records of the last two steps belong to the shifted mesh:
         # rebuild them there (dofs move with the shift; loads that fall off are dropped).
         self._loads = self._shift_loads(self._loads, shift)
         self._loads_prev = self._shift_loads(self._loads_prev, shift)
+        if self.fast:  # y holds A u - F (see _advance_fast)
+            np.add.at(self._y, self._loads[0], -self._loads[1])
+            np.add.at(self._y_prev, self._loads_prev[0], -self._loads_prev[1])
+        self._slack_set = self._solver.slack_set(self._slack)
 
     def _shift_loads(self, loads, shift_full: int):
         m = self.model

@@ -5,7 +5,8 @@ term) and `pantograph/joint_states` (panhead velocity, only when panhead damping
 one state by their header stamp, and answers every state with an actuator command on
 `pantograph/actuator_force` whose header.stamp is the stamp of the state it reacted to. That one rule makes it
 work in both modes of `sim`: free-running (the sim holds the latest command) and lockstep (the sim waits for
-exactly that stamp). The control law (control.py) takes time only from the stamps, so the same states give the
+exactly that stamp). Every state updates the law, in stamp order (pairing.py); the newest one of each wake-up
+is answered. The control law (control.py) takes time only from the stamps, so the same states give the
 same commands, bit for bit.
 
 For a train with several pantographs run one controller per pantograph in its namespace:
@@ -14,7 +15,6 @@ For a train with several pantographs run one controller per pantograph in its na
 from __future__ import annotations
 
 import sys
-from typing import Optional
 
 import rclpy
 from rcl_interfaces.msg import SetParametersResult
@@ -25,6 +25,7 @@ from sensor_msgs.msg import JointState
 
 from catenary_ros.nodes import messages as m
 from catenary_ros.nodes.control import ContactForceController, ControllerGains
+from catenary_ros.nodes.pairing import StateAssembler
 from catenary_ros.nodes.parameters import ParamSpec, ParameterError, spec_table, check_values, declare
 
 NODE_NAME = 'controller'
@@ -63,23 +64,17 @@ CONTROLLER_PARAMETERS = spec_table([
 #: Parameters whose change rebuilds the learned table (its layout depends on them).
 _LEARNING_LAYOUT = ('learning_period_m', 'learning_bin_m', 'learning_smoothing_m')
 
-#: States kept while waiting for their partner messages (same stamp on every topic of one state).
-_PAIRING_BUFFER = 1000
-
-
 class ControllerNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__(NODE_NAME, **node_kwargs)
         values = {name: declare(self, spec) for name, spec in CONTROLLER_PARAMETERS.items()}
         self.law = ContactForceController(ControllerGains(**values))
-        qos = m.qos(m.FAST_QOS_DEPTH)
-        self._pub = self.create_publisher(WrenchStamped, m.ACTUATOR_FORCE, qos)
-        self.create_subscription(WrenchStamped, m.CONTACT_FORCE, self._on_force, qos)
-        # The other parts of a state are subscribed only while the law uses them (one callback less per state).
-        self._optional_subs: dict = {}
+        self._pub = self.create_publisher(WrenchStamped, m.ACTUATOR_FORCE, m.qos(m.FAST_QOS_DEPTH))
+        self._subs: dict = {}      # part -> subscription; 'force' always, the others while the law uses them
+        self.assembler = StateAssembler(())
         self._subscribe_needed()
-        self._partial: dict[int, dict] = {}   # stamp -> parts of that state received so far
         self.commands_sent = 0
+        self.states_processed = 0
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
         g = self.law.gains
@@ -99,43 +94,42 @@ class ControllerNode(Node):
         return parts
 
     def _subscribe_needed(self) -> None:
-        wanted = {'x': (PointStamped, m.PANHEAD_HEIGHT, self._on_position),
-                  'v': (JointState, m.JOINT_STATES, self._on_joints)}
+        topics = {'force': (WrenchStamped, m.CONTACT_FORCE), 'x': (PointStamped, m.PANHEAD_HEIGHT),
+                  'v': (JointState, m.JOINT_STATES)}
         needed = self._needed()
-        for part, (msg_type, topic, callback) in wanted.items():
-            if part in needed and part not in self._optional_subs:
-                self._optional_subs[part] = self.create_subscription(msg_type, topic, callback,
-                                                                     m.qos(m.FAST_QOS_DEPTH))
-            elif part not in needed and part in self._optional_subs:
-                self.destroy_subscription(self._optional_subs.pop(part))
+        for part, (msg_type, topic) in topics.items():
+            if part in needed and part not in self._subs:
+                self._subs[part] = self.create_subscription(
+                    msg_type, topic, lambda msg, part=part: self._on_message(part, msg), m.qos(m.FAST_QOS_DEPTH))
+            elif part not in needed and part in self._subs:
+                self.destroy_subscription(self._subs.pop(part))
+        self.assembler.set_parts(needed)
 
-    def _on_force(self, msg: WrenchStamped) -> None:
-        self._part(m.stamp_to_ns(msg.header.stamp), 'force', msg)
+    @staticmethod
+    def _value(part: str, msg):
+        if part == 'force':
+            return msg
+        if part == 'x':
+            return msg.point.x
+        return float(msg.velocity[-1]) if msg.velocity else 0.0     # top mass = panhead
 
-    def _on_position(self, msg: PointStamped) -> None:
-        self._part(m.stamp_to_ns(msg.header.stamp), 'x', msg.point.x)
-
-    def _on_joints(self, msg: JointState) -> None:
-        if msg.velocity:
-            self._part(m.stamp_to_ns(msg.header.stamp), 'v', float(msg.velocity[-1]))   # top mass = panhead
-
-    def _part(self, stamp_ns: int, name: str, value) -> None:
-        parts = self._partial.setdefault(stamp_ns, {})
-        parts[name] = value
-        if not self._needed() <= parts.keys():
-            while len(self._partial) > _PAIRING_BUFFER:       # a partner that never comes must not grow memory
-                self._partial.pop(next(iter(self._partial)))
+    def _on_message(self, part: str, msg) -> None:
+        add = self.assembler.add
+        add(part, m.stamp_to_ns(msg.header.stamp), self._value(part, msg))
+        for other, sub in self._subs.items():      # everything else already queued, in one go
+            for queued in m.take_waiting(sub):
+                add(other, m.stamp_to_ns(queued.header.stamp), self._value(other, queued))
+        ready = self.assembler.ready()
+        if not ready:
             return
-        del self._partial[stamp_ns]
-        self._answer(stamp_ns, parts)
-
-    def _answer(self, stamp_ns: int, parts: dict) -> None:
-        state = parts['force']
-        command = WrenchStamped()
-        command.header.stamp = state.header.stamp        # the stamp of the state this command answers
+        for stamp_ns, parts in ready:               # every state updates the law, in stamp order ...
+            output = self.law.update(stamp_ns, parts['force'].wrench.force.z, parts.get('v', 0.0), parts.get('x'))
+        self.states_processed += len(ready)
+        state = ready[-1][1]['force']               # ... and the newest one is answered (older answers are
+        command = WrenchStamped()                   # moot: in lockstep the awaited state is the newest one)
+        command.header.stamp = state.header.stamp   # the stamp of the state this command answers
         command.header.frame_id = state.header.frame_id
-        command.wrench.force.z = self.law.update(stamp_ns, state.wrench.force.z, parts.get('v', 0.0),
-                                                 parts.get('x'))
+        command.wrench.force.z = output
         self._pub.publish(command)
         self.commands_sent += 1
 
@@ -154,10 +148,8 @@ class ControllerNode(Node):
         if relayout:
             self.law.rebuild_learning()
         if self._needed() != needed_before:
-            # States half-collected under the old rule would wait for a part that is no longer (or not yet)
-            # subscribed: drop them (in lockstep the sim then times out once on that state).
+            # half-assembled states are dropped (in lockstep the sim then times out once on that state)
             self._subscribe_needed()
-            self._partial.clear()
 
 
 def main(args=None) -> int:

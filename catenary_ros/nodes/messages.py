@@ -72,6 +72,23 @@ def check_pantograph_names(names: Sequence[str]) -> None:
         raise ValueError(f'pantograph names must differ: {list(names)}')
 
 
+def take_waiting(subscription) -> list:
+    """The messages already waiting in a subscription's queue, taken without a trip through the executor.
+
+    rclpy's executor costs far more per message than the message itself (about a millisecond per callback on
+    a loaded 2-core machine), which caps a Python node at a few hundred messages per second. Draining the queue
+    once woken keeps 1 kHz streams real-time. rclpy has no public "take": this is what its executors do
+    (rclpy/executors.py, _take_subscription); the executor then finds the queue empty and calls nothing.
+    """
+    out = []
+    with subscription.handle:
+        while True:
+            info = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+            if info is None:
+                return out
+            out.append(info[0])
+
+
 def stamp(time_ns: int) -> Time:
     return Time(sec=time_ns // 1_000_000_000, nanosec=time_ns % 1_000_000_000)
 

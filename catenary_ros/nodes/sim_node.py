@@ -28,7 +28,7 @@ from catenary_ros.nodes import diagnostics as diag
 from catenary_ros.nodes import messages as m
 from catenary_ros.nodes.actuator import REJECTED, ActuatorInput
 from catenary_ros.nodes.lockstep import LockstepGate
-from catenary_ros.nodes.pacing import UNLIMITED, Pacer, RtfMeter
+from catenary_ros.nodes.pacing import Pacer, RtfMeter
 from catenary_ros.nodes.parameters import (LIVE, SIM_PARAMETERS, ParameterError, check_values, declare,
                                            default_model_config_path, publish_every_steps)
 from catenary_ros.nodes.recording_session import RecordingError, RunRecording
@@ -67,6 +67,7 @@ class SimNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.exit_requested = False
         self.exit_code = 0
+        self._stepping = False
         self._warned_at: dict[str, float] = {}
 
         # -- parameters: config_file first, the model config gives the defaults of speed and step -------------
@@ -159,6 +160,7 @@ class SimNode(Node):
     def _begin_run(self, startup: bool = False) -> None:
         """State of a new run at t = 0 (after building, or after sim.reset()): no commands held, no lockstep
         wait, fresh pacing and a new recording file."""
+        self._run_number = getattr(self, '_run_number', 0) + 1
         for act in self._actuators:
             act.clear()
         if self._gate is not None:
@@ -265,11 +267,14 @@ class SimNode(Node):
         deadline = now + TICK_BUDGET_S
         gate = self._gate
         context = self.context
+        run = self._run_number
         while done < due:
             if not context.ok():       # SIGINT/SIGTERM shut rclpy down meanwhile: publishing would fail
                 break
             self._step_once()
             done += 1
+            if self._run_number != run:
+                return                 # loop mode restarted the run: the new run's schedule starts from now
             if self._finished or self.exit_requested or (gate is not None and gate.waiting):
                 break
             if time.monotonic() > deadline:
@@ -282,6 +287,15 @@ class SimNode(Node):
 
     def _step_once(self, force_publish: bool = False) -> None:
         sim = self.sim
+        # Commands that reached the node since the last step, taken now rather than after the whole tick: a
+        # command received before step k acts in step k (see docs/node.md, "Actuator commands").
+        self._stepping = True
+        try:
+            for i, sub in enumerate(self._subs):
+                for msg in m.take_waiting(sub):
+                    self._on_command(i, msg)
+        finally:
+            self._stepping = False
         t_s = sim.time_s
         forces = []
         for i, act in enumerate(self._actuators):
@@ -457,7 +471,8 @@ class SimNode(Node):
             status = act.receive(msg.wrench.force.z, sim_s)
             if self._gate.answered(self._now_s()):
                 self._lockstep_first_wait = False
-                self._advance(self._now_s())
+                if not self._stepping:         # (taken inside a step: that step goes on by itself)
+                    self._advance(self._now_s())
         else:
             status = act.receive(msg.wrench.force.z, sim_s)
         if status == REJECTED:
@@ -470,7 +485,7 @@ class SimNode(Node):
     def _on_reset(self, request, response):
         error = self._restart('reset')
         response.success = error is None
-        response.message = f'reset to t = 0' if error is None else f'reset failed: {error}'
+        response.message = 'reset to t = 0' if error is None else f'reset failed: {error}'
         return response
 
     def _on_pause(self, request, response):
