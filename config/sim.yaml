@@ -19,6 +19,7 @@
     publish_clock: true
     record: true                   # MCAP recording of every run
     record_dir: recordings
+    stats_file: ''                 # JSON of the loop figures written at exit (docs/node.md, Loop timing); '' = off
     lockstep: false                # wait for the controller's answer at every control step
     lockstep_timeout_s: 1.0
     lockstep_start_timeout_s: 30.0

@@ -106,19 +106,19 @@ class ConstraintSolver:
         return s
 
     # ------------------------------------------------------------------
-    def solve(self, contacts, u_free: np.ndarray, head_free: np.ndarray, t0: np.ndarray,
+    def solve(self, contacts, u_free: np.ndarray, head_free: list[float], t0: np.ndarray,
               in_contact: list[bool], slack: SlackSet):
         """Solve the step's constraints and superpose them on ``u_free`` (in place).
 
         contacts: the step's contact points (on_line, element, n, static_height,
-        response); head_free: panhead heights without contact force; t0: dropper
+        response); head_free: panhead heights without contact force (floats); t0: dropper
         forces at zero elongation change (t = t0 + kk du); in_contact, slack: the
         previous step's sets. Returns (contact forces, s on slack.index, dropper
         elongations du with all forces, slack set, converged)."""
         du_free = u_free[self.md]
         du_free -= u_free[self.cd]
         if len(contacts) == 1 and self.prescribed_force_n is None:
-            force, s, du_new, slack, converged = self._solve_single(contacts[0], u_free, float(head_free[0]), t0,
+            force, s, du_new, slack, converged = self._solve_single(contacts[0], u_free, head_free[0], t0,
                                                                     in_contact[0], slack, du_free)
         else:
             force, s, du_new, slack, converged = self._solve_general(contacts, u_free, head_free, t0, in_contact,
@@ -139,8 +139,7 @@ class ConstraintSolver:
             a += float(n.dot(el.self_block.dot(n)))
             r = r - c.static_height - float(n.dot(u_free[el.dofs]))
             coupling[el.near_droppers] = el.dropper_coupling.dot(n)
-        converged = False
-        for _ in range(MAX_ACTIVE_SET_PASSES):
+        for attempt in range(MAX_ACTIVE_SET_PASSES):
             p = 0.0
             if slack.size:
                 s = slack.binv.dot(tension_free[slack.index])  # with P = 0
@@ -153,7 +152,7 @@ class ConstraintSolver:
                 du_new = coupling * p
                 du_new += du_free
                 du_new += slack.coupling.dot(s)
-                gap = r - float(q.dot(s))
+                gap = 0.0 if in_contact else r - float(q.dot(s))
             else:
                 s = _EMPTY
                 if in_contact:
@@ -168,9 +167,9 @@ class ConstraintSolver:
                 new_slack = self.slack_set(tension < 0.0)
             else:
                 new_slack = slack
-            if new_slack is slack and new_contact == in_contact:
-                converged = True
-                break
+            converged = new_slack is slack and new_contact == in_contact
+            if converged or attempt == MAX_ACTIVE_SET_PASSES - 1:
+                break  # (not converged: keep the last solve, a consistent pair of sets and forces)
             in_contact, slack = new_contact, new_slack
         return np.array([p]), s, du_new, slack, converged
 
@@ -185,8 +184,7 @@ class ConstraintSolver:
             du_free += known.dot(coupling)
         tension_free = kk * du_free
         tension_free += t0
-        converged = False
-        for _ in range(MAX_ACTIVE_SET_PASSES):
+        for attempt in range(MAX_ACTIVE_SET_PASSES):
             if prescribed:
                 force, s = known, (slack.binv.dot(tension_free[slack.index]) if slack.size else _EMPTY)
                 du_new = du_free.copy()
@@ -204,11 +202,10 @@ class ConstraintSolver:
                 new_slack = slack
             new_contact = in_contact if prescribed else self._contact_test(in_contact, force, s, slack, rhs,
                                                                            coupling, cross)
-            if new_slack is slack and new_contact == in_contact:
-                converged = True
-                break
+            converged = new_slack is slack and new_contact == in_contact
+            if converged or attempt == MAX_ACTIVE_SET_PASSES - 1:
+                break  # (not converged: keep the last solve, a consistent pair of sets and forces)
             in_contact, slack = new_contact, new_slack
-        # (not converged: the last solve is kept as it is, a consistent pair of sets and forces)
         return force, s, du_new, slack, converged
 
     @staticmethod
@@ -223,7 +220,7 @@ class ConstraintSolver:
     def _contact_terms(self, contacts, u_free, head_free):
         """a_k, r_k and c_k (full dropper length) of every pantograph."""
         diag = list(self.contact_diag)
-        rhs = head_free.tolist()
+        rhs = list(head_free)
         coupling = np.zeros((len(contacts), len(self.kk)))
         for k, c in enumerate(contacts):
             if c.on_line:

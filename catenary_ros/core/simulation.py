@@ -17,13 +17,27 @@ One step (all of it consistent at t_{n+1}, no force from the previous step):
    is in contact and which droppers are slack (usually one pass).
 4. Superpose, advance.
 
-Fast path (Newmark average acceleration, the default): the scheme is run in
-its equivalent three-level form
+Fast path (``fast=True`` with Newmark average acceleration, the default;
+``_advance_fast``): the scheme is run in its equivalent three-level form
     A u[n+1] = F[n+1] + 2 F[n] + F[n-1] + b1 M u[n] + b2 A u[n] + b3 M u[n-1] + b4 A u[n-1]
 (with Rayleigh damping every matrix is a combination of M and A), and A u[n]
-is known from the previous solve, so a step costs one solve and one banded
-product with M. HHT-alpha and generalized-alpha use the one-step form (two
-products per step).
+is known from the previous solve, so a step costs one solve and one sparse
+product with M. What else keeps it cheap (the solve is ~1/2 of the step):
+- ``_y`` holds the previous right-hand sides, A u[n] - F[n]; the sparse
+  constraint loads F (contact forces, slack corrections) enter with their
+  combined weights b2 + 2 and b4 + 1, and the constant background load rides
+  in the stored M u (see _add_background_load): four vector operations per
+  right-hand side.
+- Steps 2.-3. are the ConstraintSolver of constraints.py (per-slack-set
+  cache, Schur complement, scalar single-pantograph loop).
+- Contact elements are built ELEMENT_BATCH at a time, ahead of the contact
+  point (_build_elements_ahead), and kept for the run.
+- No per-step allocation of the length of the mesh beyond the solve's output
+  and M u; the StepResult and the history row are written directly.
+The plain path (``fast=False``, or HHT-alpha / generalized-alpha:
+``_advance_plain``) is the one-step form with the reference constraint solve
+(_solve_constraints below), unchanged: test/test_core_fastpath.py checks the
+fast path against it.
 
 Positions: ``mesh x`` is the coordinate on the finite-element line; the
 odometer ``position_m`` reported to users also counts the spans recycled in
@@ -59,6 +73,37 @@ ELEMENT_BATCH = 16
 BACKGROUND_DEFLECTION_M = 1e-20
 #: a 'window' run goes on this long past the analysed spans (20 Hz filter edge)
 FILTER_MARGIN_S = 0.25
+
+
+def _csr_accumulate(a):
+    """(x, out) -> out += a @ x for a csr matrix, through scipy's CSR kernel
+    directly: the sparse operator spends ~4 us per call in dispatch and checks
+    (5 % of a fast step) and cannot add into a given vector. The kernel is
+    scipy-internal, so it is checked once against the operator (from zero: the
+    same kernel, bit-identical; onto a vector: to round-off, as scipy versions
+    add in different orders) and the operator is used if it is missing or
+    disagrees."""
+    try:
+        from scipy.sparse import _sparsetools
+        n_row, n_col = a.shape
+        indptr, indices, data = a.indptr, a.indices, a.data
+
+        def accumulate(x, out):
+            _sparsetools.csr_matvec(n_row, n_col, indptr, indices, data, x, out)
+
+        probe = np.random.default_rng(0).standard_normal(n_col)
+        product = a @ probe
+        from_zero, onto_one = np.zeros(n_row), np.ones(n_row)
+        accumulate(probe, from_zero)
+        accumulate(probe, onto_one)
+        if np.array_equal(from_zero, product) and np.allclose(onto_one, 1.0 + product, rtol=1e-14, atol=1e-14):
+            return accumulate
+    except Exception:  # noqa: BLE001 - any failure of the internal kernel: use the public operator
+        pass
+
+    def accumulate(x, out):
+        out += a @ x
+    return accumulate
 
 
 @dataclass(frozen=True)
@@ -118,7 +163,7 @@ class _Element:
     its DOFs, static shape, local response G = A^-1 [e_dof...], the block of G
     on its own DOFs, and d_j . G for the droppers within reach."""
     __slots__ = ("index", "x0", "length", "dofs", "valid", "all_valid", "static", "response", "self_block",
-                 "near_droppers", "dropper_coupling")
+                 "near_droppers", "dropper_coupling", "x_end", "static_list")
 
     def __init__(self, index, x0, length, dofs, static, response, dropper_md, dropper_cd):
         self.index, self.x0, self.length = index, x0, length
@@ -135,6 +180,23 @@ class _Element:
         near = np.arange(lo, max(lo, hi))
         self.near_droppers = near
         self.dropper_coupling = response.values[dropper_md[near] - start] - response.values[dropper_cd[near] - start]
+        self.x_end = x0 + length
+        self.static_list = static.tolist()  # all four, for shape_and_height()
+
+    def shape_and_height(self, x: float) -> tuple[np.ndarray, float]:
+        """(shape(x), static contact-wire height at x), the height summed in
+        Python (fast path; the static values of fixed DOFs multiply zero-valued
+        entries of N only through ``valid``)."""
+        xi = min(max((x - self.x0) / self.length, 0.0), 1.0)
+        x2 = xi * xi
+        x3 = x2 * xi
+        l = self.length
+        n0, n1, n2, n3 = 1.0 - 3.0 * x2 + 2.0 * x3, l * (xi - 2.0 * x2 + x3), 3.0 * x2 - 2.0 * x3, l * (x3 - x2)
+        s0, s1, s2, s3 = self.static_list
+        if self.all_valid:
+            return np.array((n0, n1, n2, n3)), n0 * s0 + n1 * s1 + n2 * s2 + n3 * s3
+        n = np.array((n0, n1, n2, n3))[self.valid]
+        return n, float(n.dot(self.static))
 
     def shape(self, x: float) -> np.ndarray:
         xi = min(max((x - self.x0) / self.length, 0.0), 1.0)
@@ -157,25 +219,26 @@ class _Contact:
         self.static_height, self.response = static_height, response
 
     def wire(self, u: np.ndarray) -> float:
-        return float(self.n @ u[self.element.dofs]) if self.on_line else 0.0
+        return float(self.n.dot(u[self.element.dofs])) if self.on_line else 0.0
 
 
 class _History:
     """Per-step samples of every pantograph in preallocated arrays (a ring
-    buffer in continuous mode, so long runs do not grow)."""
+    buffer in continuous mode, so long runs do not grow). One step's samples
+    are contiguous (data[step, pantograph, field]): a step writes one cache line."""
     FIELDS = ("time", "x", "force", "uplift", "in_contact", "support_x", "support_uplift")
 
     def __init__(self, n_pantographs: int, capacity: int, ring: bool):
         self.capacity, self.ring, self.count = capacity, ring, 0
-        self.data = np.zeros((len(self.FIELDS), n_pantographs, capacity))
+        self.data = np.zeros((capacity, n_pantographs, len(self.FIELDS)))
 
-    def next_column(self) -> int:
-        """Where the next sample goes (fill it with write(), then call advance())."""
+    def next_row(self) -> np.ndarray:
+        """The (pantographs x fields) block the next step fills; count it with ``count += 1``."""
         if self.count >= self.capacity and not self.ring:
-            grown = np.zeros(self.data.shape[:2] + (2 * self.capacity,))
-            grown[:, :, :self.capacity] = self.data
+            grown = np.zeros((2 * self.capacity,) + self.data.shape[1:])
+            grown[:self.capacity] = self.data
             self.data, self.capacity = grown, 2 * self.capacity
-        return self.count % self.capacity
+        return self.data[self.count % self.capacity]
 
     def arrays(self, k: int) -> dict[str, np.ndarray]:
         n = min(self.count, self.capacity)
@@ -183,7 +246,7 @@ class _History:
             order = np.roll(np.arange(self.capacity), -(self.count % self.capacity))
         else:
             order = np.arange(n)
-        return {name: self.data[i, k, order] for i, name in enumerate(self.FIELDS)}
+        return {name: self.data[order, k, i] for i, name in enumerate(self.FIELDS)}
 
 
 class Simulation:
@@ -219,9 +282,12 @@ class Simulation:
         # csr: the removed end DOFs add sparse extra diagonals that dia would store in full
         self._A = effective.tocsr()
         self._M = m.M.tocsr()
+        self._M_accumulate = _csr_accumulate(self._M)  # fast path: M u every step
         self._K = m.K.tocsr()
         # three-level coefficients (fast path): A = p M + q K
         p_, q_ = it.mass_factor + it.damping_factor * alpha_r, 1.0 + it.damping_factor * beta_r
+        self._effective_pq = (p_, q_)
+        self._newmark_c1 = it.c1
         c0, c1 = it.c0, it.c1
         self._b = (2.0 * c0 + 2.0 * p_ / q_, -2.0 / q_,
                    -(c0 - c1 * alpha_r - (1.0 - c1 * beta_r) * p_ / q_), -(1.0 - c1 * beta_r) / q_)
@@ -235,6 +301,8 @@ class Simulation:
             raise ValueError(f"continuous mode needs the whole train on the line: pantograph spacing "
                              f"{self._offsets.max():g} m is more than 40 % of the {cfg.line.length_m:g} m line")
         self.panto = PantographSystem(cfg.pantographs)
+        self._mass_ranges = [(int(b), int(t) + 1) for b, t in zip(self.panto.bottom, self.panto.top)]
+        self._support_dofs = [int(d) for d in self.model.support_contact_dof]
         self._build_pantograph_map()
 
         self._window_nodes = self._measure_window_radius()
@@ -422,6 +490,8 @@ class Simulation:
         self._y_prev = self._y.copy()
         self._rhs_spare = np.empty(n)
         self._Mu = self._M @ self.u
+        if self.fast:
+            self._Mu += self._background_share
         self._Mu_prev = self._Mu.copy()
         self._slack_set = self._solver.slack_set(self._slack)
         self._du = self.u[self._md] - self.u[self._cd]
@@ -474,8 +544,12 @@ class Simulation:
         deflection = BandedSPD(m.K).solve(load)
         scale = BACKGROUND_DEFLECTION_M / np.abs(deflection).max()
         self.u = self.u + scale * deflection
-        # the load enters every step's right-hand side: F[n+1] + 2 F[n] + F[n-1] on the fast path
+        # the load enters every step's right-hand side: F[n+1] + 2 F[n] + F[n-1] on the fast path,
+        # where it is kept in the stored M u instead, as M u + c load with (b1 + b3) c = 4 scale
+        # (b1 + b3 = 4 p / q > 0, see _b): one vector operation less per step
         self._background_rhs = (4.0 if self.fast else 1.0) * scale * load
+        p_, q_ = self._effective_pq
+        self._background_share = (scale * q_ / p_) * load
 
     def _static_height(self, x: float) -> float:
         m = self.model
@@ -528,7 +602,9 @@ class Simulation:
         if isinstance(actuator_forces_n, (float, int)):
             if not math.isfinite(actuator_forces_n):
                 raise ValueError("actuator forces must be finite")
-            return np.full(self.n_pantographs, float(actuator_forces_n))
+            act = np.empty(len(self._offset_list))
+            act.fill(actuator_forces_n)
+            return act
         act = np.array(np.broadcast_to(np.asarray(actuator_forces_n, dtype=float), (self.n_pantographs,)))
         if not np.all(np.isfinite(act)):
             raise ValueError("actuator forces must be finite")
@@ -555,28 +631,9 @@ class Simulation:
         self._contact_force = contact
 
     def _advance_fast(self) -> list[float]:
-        """One step on the fast path (module docstring): the three-level
-        predictor, in which ``_y`` holds the previous right-hand sides (A u[n]
-        minus the constraint loads F[n], which enter with their own weights),
-        then the ConstraintSolver (constraints.py)."""
-        rhs = self._rhs_spare
-        b1, b2, b3, b4 = self._b
-        np.multiply(self._Mu, b1, out=rhs)
-        daxpy(self._y, rhs, a=b2)
-        daxpy(self._Mu_prev, rhs, a=b3)
-        daxpy(self._y_prev, rhs, a=b4)
-        daxpy(self._background_rhs, rhs)
-        dofs, vals = self._loads  # F[n]: (b2 + 2) F[n] = b2 (A u[n] - y[n]) + 2 F[n]
-        np.add.at(rhs, dofs, self._load_weights[0] * vals)
-        dofs, vals = self._loads_prev
-        np.add.at(rhs, dofs, self._load_weights[1] * vals)
-        u_free, info = dpbtrs(self._factor, rhs)
-        if info:
-            raise np.linalg.LinAlgError(f"dpbtrs failed (info={info})")
-        f_known = self._constant_forces.copy()
-        f_known[self.panto.bottom] += self._actuator
-        s_free = self._panto_map.dot(np.concatenate((self._panto_state, f_known, self._panto_forces)))
-
+        """One step on the fast path (module docstring)."""
+        u_free = self._three_level_predictor()
+        s_free, f_known = self._pantograph_predictor_fast()
         x = self._advance_position()
         self._contacts = self._contact_points_fast(x)
         e_u, e_v, _ = self._dropper_e  # Newmark: the da term is zero
@@ -585,25 +642,59 @@ class Simulation:
             in_contact = [c.on_line for c in self._contacts]
         else:
             in_contact = [f > 0.0 for f in self._contact_force.tolist()]
-        contact, s, du_new, slack, converged = self._solver.solve(
-            self._contacts, u_free, s_free[self.panto.top], t0, in_contact, self._slack_set)
+        heads = [s_free.item(t - 1) for _, t in self._mass_ranges]
+        contact, s, du_new, slack, converged = self._solver.solve(self._contacts, u_free, heads, t0, in_contact,
+                                                                  self._slack_set)
         self.active_set_failures += not converged
-        u_new = u_free
-
         self._panto_state = s_free - self._b1_top.dot(contact)
-        f_known[self.panto.top] -= contact
+        for (_, t), f in zip(self._mass_ranges, contact.tolist()):
+            f_known[t - 1] -= f
         self._panto_forces = f_known
         self._contact_force = contact
+        self._advance_catenary_fast(u_free, contact, s, du_new, slack)
+        return x
+
+    def _three_level_predictor(self) -> np.ndarray:
+        """u[n+1] with the known loads only. ``_y`` holds the previous right-hand
+        sides, A u[n] - F[n], so the constraint loads enter with the weights
+        (b2 + 2) for F[n] and (b4 + 1) for F[n-1]; ``_Mu`` carries the background load."""
+        rhs = self._rhs_spare
+        b1, b2, b3, b4 = self._b
+        np.multiply(self._Mu, b1, out=rhs)
+        daxpy(self._y, rhs, a=b2)
+        daxpy(self._Mu_prev, rhs, a=b3)
+        daxpy(self._y_prev, rhs, a=b4)
+        dofs, vals = self._loads
+        np.add.at(rhs, dofs, self._load_weights[0] * vals)
+        dofs, vals = self._loads_prev
+        np.add.at(rhs, dofs, self._load_weights[1] * vals)
+        u_free, info = dpbtrs(self._factor, rhs)
+        if info:
+            raise np.linalg.LinAlgError(f"dpbtrs failed (info={info})")
+        return u_free
+
+    def _pantograph_predictor_fast(self) -> tuple[np.ndarray, np.ndarray]:
+        """_pantograph_predictor() as one product with [Phi B1 B0]."""
+        f_known = self._constant_forces.copy()
+        for (b, _), a in zip(self._mass_ranges, self._actuator.tolist()):
+            f_known[b] += a
+        return self._panto_map.dot(np.concatenate((self._panto_state, f_known, self._panto_forces))), f_known
+
+    def _advance_catenary_fast(self, u_new, contact, s, du_new, slack) -> None:
+        """Shift the three-level state: u_new is the predictor with the
+        constraint responses superposed (by the solver, in place)."""
         self._slack_set, self._slack = slack, slack.mask
         self._slack_force = np.zeros(len(self._md))
         self._slack_force[slack.index] = s
-        self._rhs_spare, self._y_prev, self._y = self._y_prev, self._y, rhs
+        # the new right-hand side (still in the spare buffer) becomes _y; the oldest buffer is reused next step
+        self._rhs_spare, self._y_prev, self._y = self._y_prev, self._y, self._rhs_spare
         self.u_prev, self.u = self.u, u_new
         self._loads_prev, self._loads = self._loads, self._fast_loads(contact, s, slack)
-        self._Mu_prev, self._Mu = self._Mu, self._M @ u_new
-        self._dv = self.integrator.c1 * (du_new - self._du) - self._dv
+        mu = self._background_share.copy()
+        self._M_accumulate(u_new, mu)
+        self._Mu_prev, self._Mu = self._Mu, mu
+        self._dv = self._newmark_c1 * (du_new - self._du) - self._dv
         self._du = du_new
-        return x
 
     def _contact_points_fast(self, x: list[float]) -> list[_Contact]:
         """_contact_points() for the fast path (same points, fewer numpy calls)."""
@@ -612,10 +703,10 @@ class Simulation:
         for xk, previous in zip(x, self._contacts):
             if 0.0 <= xk <= length:
                 el = previous.element
-                if el is None or not el.x0 <= xk < el.x0 + el.length:
+                if el is None or not el.x0 <= xk < el.x_end:
                     el = self._element(self.model.element_of(xk))
-                n = el.shape(xk)
-                points.append(_Contact(True, el, n, float(n.dot(el.static)), el.response))
+                n, height = el.shape_and_height(xk)
+                points.append(_Contact(True, el, n, height, el.response))
             else:
                 points.append(_Contact(False))
         return points
@@ -807,32 +898,30 @@ class Simulation:
 
     # ------------------------------------------------------------------ output
     def _result(self, x: list[float]) -> StepResult:
-        m, p = self.model, self.panto
         span, n_spans = self.cfg.line.span_length_m, self.cfg.line.n_spans
-        n = p.n
+        n = self.panto.n
+        u, state, origin, time_s = self.u, self._panto_state, self._origin_m, self.time_s
         samples = []
         history = self._history
-        column = history.next_column()
+        row = history.next_row()
         forces, actuators = self._contact_force.tolist(), self._actuator.tolist()
-        state = self._panto_state
-        for k, name in enumerate(self.pantograph_names):
+        for k, (name, (b, t)) in enumerate(zip(self.pantograph_names, self._mass_ranges)):
             c = self._contacts[k]
-            uplift = c.wire(self.u)
+            uplift = c.wire(u)
             support = int(min(max(round(x[k] / span), 0), n_spans))
-            sdof = int(m.support_contact_dof[support])
-            s_uplift = self.u.item(sdof) if sdof >= 0 else 0.0
-            b, t = int(p.bottom[k]), int(p.top[k]) + 1
-            position = x[k] + self._origin_m
+            sdof = self._support_dofs[support]
+            s_uplift = u.item(sdof) if sdof >= 0 else 0.0
+            position = x[k] + origin
             force = forces[k]
-            support_x = support * span + self._origin_m
+            support_x = support * span + origin
             samples.append(PantographSample(
                 name=name, position_m=position, contact_force_n=force, in_contact=force > 0.0,
                 on_line=c.on_line, uplift_m=uplift, wire_height_m=c.static_height + uplift,
                 positions_m=state[b:t].copy(), velocities_mps=state[n + b:n + t].copy(),
                 actuator_force_n=actuators[k], nearest_support_x_m=support_x, nearest_support_uplift_m=s_uplift))
-            history.data[:, k, column] = (self.time_s, position, force, uplift, force > 0.0, support_x, s_uplift)
+            row[k] = (time_s, position, force, uplift, force > 0.0, support_x, s_uplift)
         history.count += 1
-        return StepResult(self.time_s, self.step_index, tuple(samples))
+        return StepResult(time_s, self.step_index, tuple(samples))
 
     def dropper_forces(self) -> np.ndarray:
         """Tension in every dropper now [N] (0 when slack; never negative when
@@ -935,6 +1024,9 @@ class Simulation:
         self.u, self.u_prev, self.v, self.a = (moved(v) for v in (self.u, self.u_prev, self.v, self.a))
         self._y, self._y_prev = self._A @ self.u, self._A @ self.u_prev
         self._Mu, self._Mu_prev = self._M @ self.u, self._M @ self.u_prev
+        if self.fast:  # M u holds the background load's share (see _add_background_load)
+            self._Mu += self._background_share
+            self._Mu_prev += self._background_share
         per_span = len(line.dropper_positions_m)
 
         def moved_droppers(arr):

@@ -28,11 +28,13 @@ def status(name: str, level: bytes, message: str, values: Mapping[str, Any]) -> 
 
 
 def loop_status(node_name: str, values: Mapping[str, Any], *, overloaded: bool,
-                lockstep_timeouts_recent: int) -> DiagnosticStatus:
+                lockstep_timeouts_recent: int, recording_failed: bool = False) -> DiagnosticStatus:
     """Stepping loop: requested vs achieved real-time factor, late ticks, state, recording, lockstep."""
     problems = []
     if overloaded:
         problems.append('overloaded: achieved real-time factor below requested')
+    if recording_failed:
+        problems.append(f'recording failed: {values.get("recording_error", "?")}')
     if lockstep_timeouts_recent:
         problems.append(f'{lockstep_timeouts_recent} lockstep timeout(s)')
     level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK

@@ -74,6 +74,12 @@ class Pacer:
             self.restart(now_s)
         return late
 
+    def step_due_s(self, steps_ahead: int = 1) -> Optional[float]:
+        """Wall instant the `steps_ahead`-th step not yet run is due at (None when as fast as possible)."""
+        if self.rtf <= 0.0 or self._anchor_wall_s is None:
+            return None
+        return self._anchor_wall_s + (self._steps_since_anchor + steps_ahead) * self.dt_s / self.rtf
+
     def lag_s(self, now_s: float) -> float:
         """Wall time the schedule is behind (0 when on time or as fast as possible)."""
         if self.rtf <= 0.0 or self._anchor_wall_s is None:

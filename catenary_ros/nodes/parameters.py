@@ -139,6 +139,9 @@ SIM_PARAMETERS = spec_table([
     ParamSpec('record_dir', str, 'recordings',
               'Directory of the MCAP files (created if missing; relative to the working directory).',
               applies=ON_RESET),
+    ParamSpec('stats_file', str, '',
+              'At exit, write the run\'s loop figures (achieved real-time factor, tick and step lateness '
+              'percentiles, deadline misses, recording, peak memory) to this JSON file; empty = off.'),
     ParamSpec('lockstep', bool, False,
               'Wait at each control step for the command that answers the published state (deterministic '
               'closed loops with controllers in other processes).', applies=ON_RESET),

@@ -34,6 +34,7 @@ class RunRecording:
         self.logger = logger
         self.recorder = None
         self.files: list[str] = []
+        self.failure: Optional[str] = None    # why the recording stopped early, if it did
 
     @property
     def active(self) -> bool:
@@ -70,13 +71,24 @@ class RunRecording:
         return str(rec.path)
 
     def write(self, topic: str, msg, log_time_ns: int, publish_time_ns: Optional[int] = None) -> None:
+        """Record one message (a message or its CDR bytes). A failure of the recorder (disk full, I/O error)
+        stops the recording: logged once, reported in stats() (/diagnostics), the simulation goes on."""
         if self.recorder is None:
             return
         try:
             self.recorder.write(topic, msg, log_time_ns, publish_time_ns)
         except RuntimeError as exc:   # the writer's RecordingError (disk full, ...): stop recording, keep running
-            self.logger.error(f'recording stopped: {exc}')
-            self.close()
+            self.fail(str(exc))
+
+    def fail(self, reason: str) -> None:
+        rec, self.recorder = self.recorder, None
+        self.failure = reason
+        self.logger.error(f'recording stopped: {reason}; the simulation goes on unrecorded')
+        if rec is not None:
+            try:
+                rec.close()       # finishes what can be finished; the cause was logged just above
+            except (RuntimeError, OSError):
+                pass
 
     def close(self) -> Optional[str]:
         """Finish the current file (idempotent). Returns its path, or None if none was open."""
@@ -86,12 +98,16 @@ class RunRecording:
         try:
             rec.close()
         except RuntimeError as exc:
+            self.failure = str(exc)
             self.logger.error(f'recording {rec.path}: {exc}')
         return str(rec.path)
 
     def stats(self) -> dict:
         rec = self.recorder
         if rec is None:
+            if self.failure is not None:
+                return {'recording': 'failed', 'recording_error': self.failure,
+                        'recording_file': self.files[-1] if self.files else '-'}
             return {'recording': 'off' if not self.files else 'closed', 'recording_file': self.files[-1]
                     if self.files else '-'}
         return {'recording': 'on', 'recording_file': str(rec.path), 'recording_messages': rec.messages_written,

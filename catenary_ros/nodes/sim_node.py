@@ -8,7 +8,11 @@ step for the controller's answer (lockstep.py). Topics, parameters and timing ar
 """
 from __future__ import annotations
 
+import gc
+import json
 import math
+import os
+import resource
 import sys
 import time
 from typing import Any, Optional
@@ -18,6 +22,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
@@ -28,10 +33,12 @@ from catenary_ros.nodes import diagnostics as diag
 from catenary_ros.nodes import messages as m
 from catenary_ros.nodes.actuator import REJECTED, ActuatorInput
 from catenary_ros.nodes.lockstep import LockstepGate
+from catenary_ros.nodes.loop_stats import LoopStats
 from catenary_ros.nodes.pacing import Pacer, RtfMeter
 from catenary_ros.nodes.parameters import (LIVE, SIM_PARAMETERS, ParameterError, check_values, declare,
                                            default_model_config_path, publish_every_steps)
 from catenary_ros.nodes.recording_session import RecordingError, RunRecording
+from catenary_ros.nodes.wire_profile_cdr import WireProfileSerializer
 
 NODE_NAME = 'sim'
 #: Longest a tick keeps stepping before it returns to the executor (services, commands, diagnostics stay
@@ -95,6 +102,13 @@ class SimNode(Node):
         self._clock_pub = self.create_publisher(ClockMsg, m.CLOCK, m.qos(m.FAST_QOS_DEPTH))
         self._diag_pub = self.create_publisher(DiagnosticArray, m.DIAGNOSTICS, m.qos(m.SLOW_QOS_DEPTH))
         self._profile_pub = self.create_publisher(MarkerArray, m.WIRE_PROFILE, m.qos(m.SLOW_QOS_DEPTH))
+        # Resolved names, looked up once (Publisher.topic_name is a call into rcl each time).
+        self._clock_topic = self._clock_pub.topic_name
+        self._diag_topic = self._diag_pub.topic_name
+        self._profile_topic = self._profile_pub.topic_name
+        self._profile_serializer = WireProfileSerializer()
+        self._loop_stats: Optional[LoopStats] = None
+        self._node_started_wall_s = time.monotonic()
         self._recording: Optional[RunRecording] = None
         self._tick_timer = None
         self._diag_timer = None
@@ -149,6 +163,10 @@ class SimNode(Node):
         self._gate = LockstepGate(p['control_period_steps'], p['lockstep_timeout_s']) if self._lockstep else None
         self._tick_period_s = p['tick_period_s']
         self._pacer = Pacer(sim.dt, p['real_time_factor'], self._tick_period_s, MAX_LAG_S)
+        if self._loop_stats is None:
+            self._loop_stats = LoopStats(self._tick_period_s)   # kept over resets: figures of the node's life
+        self._loop_stats.tick_period_s = self._tick_period_s
+        self._loop_stats.interrupted()
         if self._tick_timer is not None:
             self._tick_timer.cancel()
             self.destroy_timer(self._tick_timer)
@@ -180,6 +198,9 @@ class SimNode(Node):
         self._rtf = RtfMeter()
         if not self._lockstep_starting:
             self._rtf.start(now)
+        # The schedule is anchored again at the run's first tick: the time from here to the first spin (the
+        # executor starting up, at launch) is not the run's lateness.
+        self._anchor_at_first_tick = True
         try:
             self._start_recording()
         except StartupError as exc:
@@ -196,11 +217,13 @@ class SimNode(Node):
             self.destroy_subscription(sub)
         names = self.sim.pantograph_names
         self._pubs, self._subs, self._actuators, self._actuator_topics = [], [], [], []
+        self._pub_topics = []            # per pantograph: relative topic -> (publisher, resolved name)
         fast = m.qos(m.FAST_QOS_DEPTH)
         for i, name in enumerate(names):
             ns = m.pantograph_namespace(names, i)
             self._pubs.append({topic: self.create_publisher(msg_type, ns + topic, fast)
                                for topic, msg_type in m.FAST_TOPIC_TYPES.items()})
+            self._pub_topics.append({topic: (pub, pub.topic_name) for topic, pub in self._pubs[-1].items()})
             sub = self.create_subscription(WrenchStamped, ns + m.ACTUATOR_FORCE,
                                            lambda msg, i=i: self._on_command(i, msg), fast)
             self._subs.append(sub)
@@ -216,9 +239,9 @@ class SimNode(Node):
 
     def _channels(self) -> list:
         fast, slow = m.qos(m.FAST_QOS_DEPTH), m.qos(m.SLOW_QOS_DEPTH)
-        channels = [(self._clock_pub.topic_name, ClockMsg, fast),
-                    (self._diag_pub.topic_name, DiagnosticArray, slow),
-                    (self._profile_pub.topic_name, MarkerArray, slow)]
+        channels = [(self._clock_topic, ClockMsg, fast),
+                    (self._diag_topic, DiagnosticArray, slow),
+                    (self._profile_topic, MarkerArray, slow)]
         for pubs in self._pubs:
             channels += [(pub.topic_name, m.FAST_TOPIC_TYPES[topic], fast) for topic, pub in pubs.items()]
         channels += [(topic, WrenchStamped, fast) for topic in self._actuator_topics]
@@ -248,6 +271,17 @@ class SimNode(Node):
 
     def _on_tick(self) -> None:
         now = self._now_s()
+        if self._pacer.rtf > 0.0:       # as fast as possible, ticks have no schedule to be late for
+            until_ns = self._tick_timer.time_until_next_call()
+            self._loop_stats.tick_started(now, None if until_ns is None else until_ns * 1e-9)
+        else:
+            self._loop_stats.interrupted()
+        if self._anchor_at_first_tick:
+            self._anchor_at_first_tick = False
+            if not (self._paused or self._lockstep_starting or self._rtf.overall()):
+                self._pacer.restart(now)
+                self._rtf = RtfMeter()
+                self._rtf.start(now)
         if self._paused or self._finished:
             return
         if self._lockstep_starting and not self._check_lockstep_start(now):
@@ -268,11 +302,14 @@ class SimNode(Node):
         gate = self._gate
         context = self.context
         run = self._run_number
+        pacer, stats = self._pacer, (self._loop_stats if gate is None else None)
         while done < due:
             if not context.ok():       # SIGINT/SIGTERM shut rclpy down meanwhile: publishing would fail
                 break
             self._step_once()
             done += 1
+            if stats is not None:
+                stats.step_done(time.monotonic(), pacer.step_due_s(done))
             if self._run_number != run:
                 return                 # loop mode restarted the run: the new run's schedule starts from now
             if self._finished or self.exit_requested or (gate is not None and gate.waiting):
@@ -320,29 +357,32 @@ class SimNode(Node):
             self._begin_lockstep_wait(t_ns)
 
     def _publish_fast(self, res, t_ns: int, keep: bool = False) -> None:
+        # Fast path: every message is serialized once; the same CDR bytes are published (rclpy's
+        # Publisher.publish takes bytes) and recorded, so recording costs no second serialization.
         stamp = m.stamp(t_ns)
         rec = self._recording if self._recording is not None and self._recording.active else None
         sent = []
         if self.p['publish_clock']:
-            clock = ClockMsg(clock=stamp)
-            self._clock_pub.publish(clock)
-            sent.append((self._clock_pub, clock))
-        for pubs, builder, sample in zip(self._pubs, self._builders, res.pantographs):
+            sent.append((self._clock_pub, self._clock_topic, ClockMsg(clock=stamp)))
+        for pubs, builder, sample in zip(self._pub_topics, self._builders, res.pantographs):
             for topic, msg in builder.build(stamp, sample).items():
-                pub = pubs[topic]
-                pub.publish(msg)
-                sent.append((pub, msg))
-        if rec is not None:
-            for pub, msg in sent:
-                rec.write(pub.topic_name, msg, t_ns)
+                pub, name = pubs[topic]
+                sent.append((pub, name, msg))
+        out = []
+        for pub, name, msg in sent:
+            data = serialize_message(msg)
+            pub.publish(data)
+            if rec is not None:
+                rec.write(name, data, t_ns)
+            out.append((pub, data))
         if keep:
-            self._last_control_msgs = sent
+            self._last_control_msgs = out
 
     def _publish_profile(self, t_ns: int) -> None:
-        msg = m.wire_profile_markers(m.stamp(t_ns), self.sim.wire_profile())
-        self._profile_pub.publish(msg)
+        data = self._profile_serializer.serialize(t_ns, self.sim.wire_profile())   # see wire_profile_cdr.py
+        self._profile_pub.publish(data)
         if self._recording is not None and self._recording.active:
-            self._recording.write(self._profile_pub.topic_name, msg, t_ns)
+            self._recording.write(self._profile_topic, data, t_ns)
 
     def _end_of_pass(self) -> None:
         stats = self.sim.statistics()
@@ -630,9 +670,16 @@ class SimNode(Node):
             loop['lockstep_control_period_steps'] = self._gate.control_period_steps
             timeouts_recent = counters['timeouts'] - self._timeouts_reported
             self._timeouts_reported = counters['timeouts']
-        loop.update(self._recording.stats() if self._recording is not None else {'recording': 'off'})
+        timing = self._loop_stats.as_dict()
+        for kind in ('tick_lateness', 'step_lateness'):
+            for key in ('p50_ms', 'p99_ms', 'max_ms'):
+                loop[f'{kind}_{key}'] = timing[kind][key]
+        loop['deadline_misses'] = timing['deadline_misses']
+        rec_stats = self._recording.stats() if self._recording is not None else {'recording': 'off'}
+        loop.update(rec_stats)
         statuses = [diag.loop_status(self.get_name(), loop, overloaded=overloaded,
-                                     lockstep_timeouts_recent=timeouts_recent)]
+                                     lockstep_timeouts_recent=timeouts_recent,
+                                     recording_failed=rec_stats.get('recording') == 'failed')]
         stats = self._final_stats if self._final_stats is not None else self.sim.statistics()
         res = self._last_res
         for i, name in enumerate(self.sim.pantograph_names):
@@ -652,16 +699,49 @@ class SimNode(Node):
             statuses.append(diag.pantograph_status(self.get_name(), name, values, stale=act.stale,
                                                    rejects_recent=rejects_recent))
         t_ns = m.sim_time_ns(self.sim.time_s)
-        msg = diag.array(m.stamp(t_ns), statuses)
-        self._diag_pub.publish(msg)
+        data = serialize_message(diag.array(m.stamp(t_ns), statuses))
+        self._diag_pub.publish(data)
         if self._recording is not None and self._recording.active:
-            self._recording.write(self._diag_pub.topic_name, msg, t_ns)
+            self._recording.write(self._diag_topic, data, t_ns)
 
     # ==========================================================================================================
     def close(self) -> None:
-        """Finish the recording (SIGINT/SIGTERM, exit): safe to call more than once."""
+        """Finish the recording and write the stats file (SIGINT/SIGTERM, exit): safe to call more than once."""
         if self._recording is not None:
             self._close_recording()
+        self._write_stats_file()
+
+    def loop_figures(self) -> dict:
+        """What `stats_file` holds (docs/node.md, "Loop timing")."""
+        now = self._now_s()
+        figures = {
+            'model': self._cfg.name, 'run_mode': self._run_mode, 'time_step_s': self.sim.dt,
+            'real_time_factor_requested': self.p['real_time_factor'],
+            'real_time_factor_achieved_overall': self._rtf.overall(),
+            'run_number': self._run_number, 'sim_time_s': self.sim.time_s, 'steps': self.sim.step_index,
+            'node_wall_s': now - self._node_started_wall_s, 'late_ticks': self._pacer.late_ticks,
+            'schedule_rebases': self._pacer.rebases, 'lockstep': self._lockstep,
+            'publish_every_steps': self._publish_every,
+            'max_rss_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        }
+        figures.update(self._loop_stats.as_dict())
+        figures['recording'] = self._recording.stats() if self._recording is not None else {'recording': 'off'}
+        if self._recording is not None:
+            figures['recording']['files'] = list(self._recording.files)
+        return figures
+
+    def _write_stats_file(self) -> None:
+        path = self.p.get('stats_file') or ''
+        if not path or getattr(self, '_stats_written', False):
+            return
+        self._stats_written = True
+        try:
+            tmp = f'{path}.tmp'
+            with open(tmp, 'w') as f:
+                json.dump(self.loop_figures(), f, indent=2)
+            os.replace(tmp, path)     # whole file or none: a reader never sees half a JSON
+        except OSError as exc:
+            print(f'[sim] error: stats_file {path!r}: {exc.strerror or exc}', file=sys.stderr, flush=True)
 
 
 def main(args=None) -> int:
@@ -674,6 +754,10 @@ def main(args=None) -> int:
         return 2
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    # Latency: everything allocated so far (modules, the model, rclpy) is moved out of the garbage collector's
+    # reach, so the occasional full collection only scans what the loop allocates (20-25 ms stalls -> ~1 ms).
+    gc.collect()
+    gc.freeze()
     try:
         # rclpy's signal handlers (SIGINT and SIGTERM in Jazzy) shut the context down: spin_once then raises
         # ExternalShutdownException and the finally block still closes the MCAP file.

@@ -1,0 +1,212 @@
+"""All benchmarks of issue 5 (and issue 4's recording cost) with one command: a table and bench/results.json.
+
+    export AMENT_PREFIX_PATH=/work/venv
+    /work/venv/bin/python bench/run.py            # full: ~45 min (a 5-min live run, a 30-min memory run)
+    /work/venv/bin/python bench/run.py --quick    # ~1-2 min: shorter runs, no sweep
+
+Stages, in this order (each one alone on the machine; results.json is rewritten after each, so an interrupted
+run keeps what it measured):
+  core        bench_core.run(): step cost vs the LAPACK banded-solve bound, batch real-time factor
+  throughput  sim at real_time_factor 0 with and without recording, alternated: steps/s, recording overhead
+  live        sim at 1 kHz, real time, all fast topics every step, recording, continuous, with a command probe:
+              achieved factor, tick/step lateness, deadline misses, command-to-effect latency, plus a bare
+              1 kHz sleep loop beside it as the machine's own jitter reference (bench_live.py)
+  sweep       peak RSS of a 64-point speed sweep (`catenary run --speed ...`, bench_memory.py); full only
+  memory      RSS of sim from start-up to the end of a 30-min continuous run (quick: the live run's)
+Keys of issue 5 at the top level of the JSON (null where a stage was skipped); the stages' own dicts below.
+See docs/benchmarks.md.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+BENCH = Path(__file__).resolve().parent
+sys.path.insert(0, str(BENCH))
+sys.path.insert(0, str(BENCH.parent))
+from node_runs import REPO_ROOT  # noqa: E402  (also makes DDS local for this process)
+
+FULL = dict(live_s=300.0, memory_s=1800.0, throughput_s=20.0, throughput_pairs=3, sweep_points=64)
+QUICK = dict(live_s=30.0, memory_s=0.0, throughput_s=6.0, throughput_pairs=1, sweep_points=0)
+
+
+def machine() -> dict:
+    cpu = None
+    try:
+        for line in Path('/proc/cpuinfo').read_text().splitlines():
+            if line.startswith('model name'):
+                cpu = line.split(':', 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import numpy
+    import scipy
+    info = {'cpu_model': cpu, 'cpus': os.cpu_count(), 'python': platform.python_version(),
+            'numpy': numpy.__version__, 'scipy': scipy.__version__, 'platform': platform.platform(),
+            'load_average_at_start': list(os.getloadavg())}
+    try:
+        import rclpy  # noqa: F401
+        from importlib.metadata import version
+        info['rclpy'] = version('ros-rclpy')
+    except Exception:
+        pass
+    return info
+
+
+def _log(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+def _get(d, *keys):
+    for key in keys:
+        if d is None:
+            return None
+        d = d.get(key) if isinstance(d, dict) else None
+    return d
+
+
+def summary_keys(r: dict) -> dict:
+    """The top-level keys of issue 5 from the stages' results (None where not measured)."""
+    core = r.get('core') or {}
+    batch_rtf = core.get('batch_rtf')
+    if batch_rtf is None:
+        batch_rtf = _get(core, 'batch', 'batch_rtf')
+    live = r.get('live')
+    memory = r.get('memory')
+    return {
+        'step_us': core.get('step_us'),
+        'lapack_bound_us': core.get('lapack_bound_us'),
+        'step_ratio': core.get('step_ratio'),
+        'batch_rtf': batch_rtf,
+        'live_rtf': _get(live, 'sim', 'real_time_factor_achieved_overall'),
+        'live_p50_late_ms': _get(live, 'sim', 'tick_lateness', 'p50_ms'),
+        'live_p99_late_ms': _get(live, 'sim', 'tick_lateness', 'p99_ms'),
+        'live_max_late_ms': _get(live, 'sim', 'tick_lateness', 'max_ms'),
+        'live_step_p99_late_ms': _get(live, 'sim', 'step_lateness', 'p99_ms'),
+        'live_deadline_misses': _get(live, 'sim', 'deadline_misses'),
+        'machine_jitter_p99_ms': _get(live, 'machine_jitter_1khz', 'p99_ms'),
+        'cmd_latency_p50_ms': _get(live, 'command_latency', 'latency', 'p50_ms'),
+        'cmd_latency_p99_ms': _get(live, 'command_latency', 'latency', 'p99_ms'),
+        'recording_overhead_pct': _get(r.get('throughput'), 'recording_overhead_pct'),
+        'recording_bytes_per_sim_s': _get(live, 'recording_bytes_per_sim_s'),
+        'rss_start_mb': _get(memory, 'rss_mb', 'start'),
+        'rss_end_mb': _get(memory, 'rss_mb', 'end'),
+        'rss_growth_mb': _get(memory, 'rss_mb', 'growth'),
+        'rss_growth_after_warmup_mb': _get(memory, 'rss_mb', 'growth_after_warm'),
+        'memory_run_s': _get(memory, 'wall_s'),
+        'sweep_peak_rss_mb': _get(r.get('sweep'), 'peak_rss_mb'),
+    }
+
+
+def _fmt(value, spec='.3g') -> str:
+    if value is None:
+        return '-'
+    return format(value, spec) if isinstance(value, (int, float)) else str(value)
+
+
+def table(results: dict) -> str:
+    k = results
+    rows = [
+        ('step cost, default mesh [us]', _fmt(k['step_us'], '.1f'), 'within 2x of LAPACK bound'),
+        ('LAPACK dpbtrs bound [us]', _fmt(k['lapack_bound_us'], '.1f'), ''),
+        ('step / bound', _fmt(k['step_ratio'], '.2f'), '<= 2'),
+        ('batch real-time factor', _fmt(k['batch_rtf'], '.2f'), '>= 10 (direct), >= 50 (reduced)'),
+        ('live real-time factor', _fmt(k['live_rtf'], '.4f'), '1.00 +- 0.5 %'),
+        ('live tick lateness p50 / p99 / max [ms]', ' / '.join(_fmt(k[x], '.2f') for x in (
+            'live_p50_late_ms', 'live_p99_late_ms', 'live_max_late_ms')), 'p99 < 1'),
+        ('live step lateness p99 [ms]', _fmt(k['live_step_p99_late_ms'], '.2f'), ''),
+        ('live deadline misses', _fmt(k['live_deadline_misses'], 'd'), '0'),
+        ('machine 1 kHz sleep-loop lateness p99 [ms]', _fmt(k['machine_jitter_p99_ms'], '.2f'), '(reference)'),
+        ('command-to-effect p50 / p99 [ms]', f'{_fmt(k["cmd_latency_p50_ms"], ".2f")} / '
+                                             f'{_fmt(k["cmd_latency_p99_ms"], ".2f")}', 'p99 < 3'),
+        ('recording overhead (throughput) [%]', _fmt(k['recording_overhead_pct'], '.1f'), '< 10'),
+        ('recording [KiB per simulated s]', _fmt(None if k['recording_bytes_per_sim_s'] is None else
+                                                 k['recording_bytes_per_sim_s'] / 1024, '.0f'), ''),
+        ('sim RSS start / end [MB]', f'{_fmt(k["rss_start_mb"], ".1f")} / {_fmt(k["rss_end_mb"], ".1f")}', ''),
+        (f'sim RSS growth over {_fmt(k["memory_run_s"], ".0f")} s [MB]', _fmt(k['rss_growth_mb'], '.1f'),
+         'no growth beyond noise'),
+        ('  ... after warm-up [MB]', _fmt(k['rss_growth_after_warmup_mb'], '.1f'), ''),
+        ('64-point sweep peak RSS [MB]', _fmt(k['sweep_peak_rss_mb'], '.0f'), ''),
+    ]
+    width = max(len(r[0]) for r in rows)
+    lines = [f'{"measurement":<{width}}  {"value":>22}  target', '-' * (width + 40)]
+    lines += [f'{name:<{width}}  {value:>22}  {target}' for name, value, target in rows]
+    return '\n'.join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--quick', action='store_true', help='short version (about a minute or two)')
+    parser.add_argument('--json', default=str(BENCH / 'results.json'))
+    parser.add_argument('--skip', nargs='*', default=[], choices=['core', 'throughput', 'live', 'sweep', 'memory'],
+                        help='stages to leave out (their keys are null)')
+    args = parser.parse_args(argv)
+    plan = QUICK if args.quick else FULL
+    os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+
+    results: dict = {'benchmark': 'bench/run.py', 'mode': 'quick' if args.quick else 'full',
+                     'started': time.strftime('%Y-%m-%dT%H:%M:%S%z'), 'machine': machine(), 'plan': plan,
+                     'stages': {}}
+    stages = results['stages']
+    out_path = Path(args.json)
+
+    def save() -> None:
+        results.update(summary_keys(stages))
+        results['machine']['load_average_now'] = list(os.getloadavg())
+        out_path.write_text(json.dumps(results, indent=2, default=float) + '\n')
+
+    def stage(name: str, fn) -> None:
+        if name in args.skip:
+            _log(f'[{name}] skipped')
+            return
+        _log(f'[{name}] ...')
+        t0 = time.perf_counter()
+        try:
+            stages[name] = fn()
+        except Exception as exc:       # one failed stage must not lose the others' numbers
+            stages[name] = None
+            results.setdefault('errors', {})[name] = f'{type(exc).__name__}: {exc}'
+            _log(f'[{name}] FAILED: {exc}')
+        results.setdefault('stage_wall_s', {})[name] = time.perf_counter() - t0
+        save()
+        _log(f'[{name}] done in {time.perf_counter() - t0:.0f} s')
+
+    import bench_core
+    import bench_live
+    import bench_memory
+
+    def core():
+        r = bench_core.run(args.quick)
+        if r.get('batch_rtf') is None and isinstance(r.get('batch'), dict):
+            r['batch_rtf'] = r['batch'].get('batch_rtf')
+        return r
+
+    stage('core', core)
+    stage('throughput', lambda: bench_live.throughput(plan['throughput_s'], plan['throughput_pairs'],
+                                                      progress=_log))
+    stage('live', lambda: bench_live.live_run(plan['live_s'], progress=_log))
+    if plan['sweep_points']:
+        stage('sweep', lambda: bench_memory.sweep_peak_rss(plan['sweep_points']))
+    if plan['memory_s']:
+        stage('memory', lambda: bench_live.live_run(plan['memory_s'], probe=False, jitter_reference=False,
+                                                    rss_every_s=30.0, progress=_log))
+    elif stages.get('live') is not None:
+        stages['memory'] = {k: stages['live'][k] for k in ('wall_s', 'rss_mb')}   # quick: the live run's RSS
+        save()
+    results['finished'] = time.strftime('%Y-%m-%dT%H:%M:%S%z')
+    save()
+    print(table(results))
+    print(f'machine: {results["machine"]["cpu_model"]}, {results["machine"]["cpus"]} CPUs, Python '
+          f'{results["machine"]["python"]}, numpy {results["machine"]["numpy"]}; load average at start '
+          f'{results["machine"]["load_average_at_start"][0]:.2f}')
+    print(f'wrote {out_path}')
+    return 1 if results.get('errors') else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
