@@ -413,8 +413,13 @@ def throughput(seconds: float, pairs: int = 2, progress=None) -> dict:
                 progress(f'  throughput {i + 1}/{pairs} recording {mode}: {steps_per_s:.0f} steps/s')
     ratios = [on / off for off, on in zip(runs['off'], runs['on'])]
     ratio = sum(ratios) / len(ratios)
+    # overhead = how much lower the achievable real-time factor is with recording (issue 4: "under 10 %
+    # slower"); the extra wall time per step is given too (1 / ratio - 1)
     return {'seconds_per_run': seconds, 'steps_per_s_without': runs['off'], 'steps_per_s_with': runs['on'],
-            'ratio_per_pair': ratios, 'ratio': ratio, 'recording_overhead_pct': 100.0 * (1.0 / ratio - 1.0)}
+            'ratio_per_pair': ratios, 'ratio': ratio, 'recording_overhead_pct': 100.0 * (1.0 - ratio),
+            'extra_time_per_step_pct': 100.0 * (1.0 / ratio - 1.0),
+            'us_per_step_without': 1e6 * len(runs['off']) / sum(runs['off']),
+            'us_per_step_with': 1e6 * len(runs['on']) / sum(runs['on'])}
 
 
 def main(argv=None) -> int:

@@ -83,6 +83,9 @@ def summary_keys(r: dict) -> dict:
         'lapack_bound_us': core.get('lapack_bound_us'),
         'step_ratio': core.get('step_ratio'),
         'batch_rtf': batch_rtf,
+        'batch_rtf_converged': _get(core, 'batch_converged', 'batch_rtf'),
+        'batch_converged_settings': None if _get(core, 'batch_converged') is None else
+        f"element {_get(core, 'batch_converged', 'element_length_m')} m, dt {_get(core, 'batch_converged', 'time_step_s')} s",
         'live_rtf': _get(live, 'sim', 'real_time_factor_achieved_overall'),
         'live_p50_late_ms': _get(live, 'sim', 'tick_lateness', 'p50_ms'),
         'live_p99_late_ms': _get(live, 'sim', 'tick_lateness', 'p99_ms'),
@@ -115,7 +118,9 @@ def table(results: dict) -> str:
         ('step cost, default mesh [us]', _fmt(k['step_us'], '.1f'), 'within 2x of LAPACK bound'),
         ('LAPACK dpbtrs bound [us]', _fmt(k['lapack_bound_us'], '.1f'), ''),
         ('step / bound', _fmt(k['step_ratio'], '.2f'), '<= 2'),
-        ('batch real-time factor', _fmt(k['batch_rtf'], '.2f'), '>= 10 (direct), >= 50 (reduced)'),
+        ('batch real-time factor (config defaults)', _fmt(k['batch_rtf'], '.2f'), ''),
+        (f'batch real-time factor ({k.get("batch_converged_settings") or "converged"})',
+         _fmt(k.get('batch_rtf_converged'), '.2f'), '>= 10 (direct), >= 50 (reduced)'),
         ('live real-time factor', _fmt(k['live_rtf'], '.4f'), '1.00 +- 0.5 %'),
         ('live tick lateness p50 / p99 / max [ms]', ' / '.join(_fmt(k[x], '.2f') for x in (
             'live_p50_late_ms', 'live_p99_late_ms', 'live_max_late_ms')), 'p99 < 1'),
@@ -144,7 +149,9 @@ def main(argv=None) -> int:
     parser.add_argument('--quick', action='store_true', help='short version (about a minute or two)')
     parser.add_argument('--json', default=str(BENCH / 'results.json'))
     parser.add_argument('--skip', nargs='*', default=[], choices=['core', 'throughput', 'live', 'sweep', 'memory'],
-                        help='stages to leave out (their keys are null)')
+                        help='stages to leave out (their keys are null, unless --reuse has them)')
+    parser.add_argument('--reuse', metavar='JSON',
+                        help='a previous results file: skipped stages are taken from it (marked in "reused")')
     args = parser.parse_args(argv)
     plan = QUICK if args.quick else FULL
     os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
@@ -160,9 +167,18 @@ def main(argv=None) -> int:
         results['machine']['load_average_now'] = list(os.getloadavg())
         out_path.write_text(json.dumps(results, indent=2, default=float) + '\n')
 
+    previous = json.loads(Path(args.reuse).read_text()) if args.reuse else None
+
     def stage(name: str, fn) -> None:
         if name in args.skip:
-            _log(f'[{name}] skipped')
+            old = _get(previous, 'stages', name)
+            if old is not None:
+                stages[name] = old
+                results.setdefault('reused', {})[name] = f'{args.reuse} (started {previous.get("started")})'
+                save()
+                _log(f'[{name}] reused from {args.reuse}')
+            else:
+                _log(f'[{name}] skipped')
             return
         _log(f'[{name}] ...')
         t0 = time.perf_counter()
@@ -195,7 +211,7 @@ def main(argv=None) -> int:
     if plan['memory_s']:
         stage('memory', lambda: bench_live.live_run(plan['memory_s'], probe=False, jitter_reference=False,
                                                     rss_every_s=30.0, progress=_log))
-    elif stages.get('live') is not None:
+    elif stages.get('live') is not None and 'memory' not in stages:
         stages['memory'] = {k: stages['live'][k] for k in ('wall_s', 'rss_mb')}   # quick: the live run's RSS
         save()
     results['finished'] = time.strftime('%Y-%m-%dT%H:%M:%S%z')

@@ -178,3 +178,36 @@ def test_loop_status_warns_when_the_recording_failed():
     assert st.level == DiagnosticStatus.WARN and 'disk full' in st.message
     ok = diag.loop_status('sim', {'state': 'running'}, overloaded=False, lockstep_timeouts_recent=0)
     assert ok.level == DiagnosticStatus.OK
+
+
+# ---------------------------------------------------------------------------------------------- fast topic bytes
+@pytest.mark.parametrize('name, masses', [('pantograph', ('frame', 'plunger', 'panhead')),
+                                          ('trailing', ('frame', 'head'))])
+def test_patched_fast_topic_bytes_decode_to_the_plainly_built_messages(name, masses):
+    pytest.importorskip('rclpy')
+    from types import SimpleNamespace
+    from rclpy.serialization import deserialize_message, serialize_message
+    from rosgraph_msgs.msg import Clock
+    from catenary_ros.nodes import messages as m
+    from catenary_ros.nodes.fast_cdr import ClockCdr, SampleCdr
+
+    rng = np.random.default_rng(11)
+    cdr, builder, clock = SampleCdr(name, masses), m.SampleMessages(name, masses), ClockCdr()
+    n = len(masses)
+    for k, t_ns in enumerate((0, 1_000_000, 7_123_456_789, 2**31 * 10**9 - 1)):
+        sample = SimpleNamespace(
+            contact_force_n=float(rng.uniform(0, 300)) if k else 0.0, in_contact=bool(k % 2),
+            positions_m=rng.normal(0, 0.05, n), velocities_mps=rng.normal(0, 0.5, n),
+            actuator_force_n=float(rng.normal(0, 50)), position_m=float(rng.uniform(0, 1e4)),
+            uplift_m=float(rng.normal(0, 0.05)), nearest_support_x_m=float(rng.uniform(0, 1e4)),
+            nearest_support_uplift_m=float(rng.normal(0, 0.05)))
+        got = cdr.serialize(t_ns, sample)
+        plain = builder.build(m.stamp(t_ns), sample)
+        assert set(got) == set(plain) == set(m.FAST_TOPIC_TYPES)
+        for topic, msg in plain.items():
+            decoded = deserialize_message(got[topic], type(msg))
+            assert decoded == deserialize_message(serialize_message(msg), type(msg)), topic
+        assert deserialize_message(clock.serialize(t_ns), Clock).clock == m.stamp(t_ns)
+        joints = deserialize_message(got[m.JOINT_STATES], type(plain[m.JOINT_STATES]))
+        assert list(joints.position) == [float(v) for v in sample.positions_m]
+        assert joints.effort[0] == sample.actuator_force_n and joints.name == list(masses)

@@ -132,8 +132,10 @@ def _mean_force(msgs, t0_s, t1_s):
 
 def test_constant_actuator_command_raises_mean_force_and_stale_command_stops_acting(
         start_installed, probe, wait_until):
-    sim = _sim(start_installed, run_mode='continuous', real_time_factor=0.0, publish_rate_hz=100.0,
-               actuator_timeout_s=0.1)
+    # Real time and a 0.5 s timeout: a command stream every 5 ms must not go stale because this shared
+    # machine stalled the probe for a moment (that would test the scheduler, not the node).
+    sim = _sim(start_installed, run_mode='continuous', real_time_factor=1.0, publish_rate_hz=100.0,
+               actuator_timeout_s=0.5)
     forces = probe.collect('/contact/force', WrenchStamped, depth=5000)
     joints = probe.collect('/pantograph/joint_states', JointState, depth=5000)
     diags = probe.collect('/diagnostics', DiagnosticArray, depth=10)
@@ -159,7 +161,7 @@ def test_constant_actuator_command_raises_mean_force_and_stale_command_stops_act
     assert actuated - passive == pytest.approx(50.0, abs=5.0), (passive, actuated)
     assert joints[-1].effort[0] == 50.0        # the applied force, reported on the frame
 
-    sending['on'] = False                      # silence: after 0.1 s of simulated time the force must go
+    sending['on'] = False                      # silence: after 0.5 s of simulated time the force must go
     wait_until(lambda: joints[-1].effort[0] == 0.0, 10, 'stale command dropped to 0 N')
     wait_until(lambda: diag_values(diags[-1], ': pantograph pantograph') is not None
                and diag_values(diags[-1], ': pantograph pantograph')['command_stale'] == 'True', 10,

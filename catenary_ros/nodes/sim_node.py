@@ -32,6 +32,7 @@ from visualization_msgs.msg import MarkerArray
 from catenary_ros.nodes import diagnostics as diag
 from catenary_ros.nodes import messages as m
 from catenary_ros.nodes.actuator import REJECTED, ActuatorInput
+from catenary_ros.nodes.fast_cdr import ClockCdr, SampleCdr
 from catenary_ros.nodes.lockstep import LockstepGate
 from catenary_ros.nodes.loop_stats import LoopStats
 from catenary_ros.nodes.pacing import Pacer, RtfMeter
@@ -107,6 +108,7 @@ class SimNode(Node):
         self._diag_topic = self._diag_pub.topic_name
         self._profile_topic = self._profile_pub.topic_name
         self._profile_serializer = WireProfileSerializer()
+        self._clock_cdr = ClockCdr()
         self._loop_stats: Optional[LoopStats] = None
         self._node_started_wall_s = time.monotonic()
         self._recording: Optional[RunRecording] = None
@@ -159,6 +161,11 @@ class SimNode(Node):
         if old_names != sim.pantograph_names:
             self._make_pantograph_endpoints()
         self._builders = [m.SampleMessages(name, sim.mass_names[i]) for i, name in enumerate(sim.pantograph_names)]
+        try:     # the fast path (fast_cdr.py); the plain one if a template cannot be made
+            self._sample_cdrs = [SampleCdr(name, sim.mass_names[i]) for i, name in enumerate(sim.pantograph_names)]
+        except ValueError as exc:
+            self.get_logger().warning(f'fast message path unavailable ({exc}): building messages instead')
+            self._sample_cdrs = None
         self._update_rates()
         self._gate = LockstepGate(p['control_period_steps'], p['lockstep_timeout_s']) if self._lockstep else None
         self._tick_period_s = p['tick_period_s']
@@ -357,26 +364,29 @@ class SimNode(Node):
             self._begin_lockstep_wait(t_ns)
 
     def _publish_fast(self, res, t_ns: int, keep: bool = False) -> None:
-        # Fast path: every message is serialized once; the same CDR bytes are published (rclpy's
-        # Publisher.publish takes bytes) and recorded, so recording costs no second serialization.
-        stamp = m.stamp(t_ns)
+        # Fast path: every message is serialized once, into a template (fast_cdr.py), and the same CDR bytes
+        # are published (rclpy's Publisher.publish takes bytes) and recorded: no message objects, no second
+        # serialization for the recording.
         rec = self._recording if self._recording is not None and self._recording.active else None
         sent = []
         if self.p['publish_clock']:
-            sent.append((self._clock_pub, self._clock_topic, ClockMsg(clock=stamp)))
-        for pubs, builder, sample in zip(self._pub_topics, self._builders, res.pantographs):
-            for topic, msg in builder.build(stamp, sample).items():
+            sent.append((self._clock_pub, self._clock_topic, self._clock_cdr.serialize(t_ns)))
+        cdrs = self._sample_cdrs
+        stamp = m.stamp(t_ns) if cdrs is None else None
+        for i, (pubs, sample) in enumerate(zip(self._pub_topics, res.pantographs)):
+            if cdrs is not None:
+                data = cdrs[i].serialize(t_ns, sample)
+            else:
+                data = {topic: serialize_message(msg) for topic, msg in self._builders[i].build(stamp, sample).items()}
+            for topic in m.FAST_TOPIC_TYPES:
                 pub, name = pubs[topic]
-                sent.append((pub, name, msg))
-        out = []
-        for pub, name, msg in sent:
-            data = serialize_message(msg)
+                sent.append((pub, name, data[topic]))
+        for pub, name, data in sent:
             pub.publish(data)
             if rec is not None:
                 rec.write(name, data, t_ns)
-            out.append((pub, data))
         if keep:
-            self._last_control_msgs = out
+            self._last_control_msgs = [(pub, data) for pub, _, data in sent]
 
     def _publish_profile(self, t_ns: int) -> None:
         data = self._profile_serializer.serialize(t_ns, self.sim.wire_profile())   # see wire_profile_cdr.py

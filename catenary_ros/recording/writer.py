@@ -28,7 +28,10 @@ from .qos import profiles_to_yaml
 
 PROFILE = 'ros2'
 LIBRARY = f'catenary_ros.recording; {_MCAP_LIBRARY}'
-_BATCH = 32   # messages the writer thread handles before it lets other threads run
+# Messages the writer thread handles before it lets other threads run (time.sleep(0)). Each hand-over of the
+# GIL costs the node's loop far more than the ~5 us per message (32: ~32 % fewer steps/s with recording at
+# real_time_factor 0; 128: ~20 %, bench/bench_live.py throughput), while 128 messages hold the GIL < 1 ms.
+_BATCH = 128
 _COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
                 'none': CompressionType.NONE}
 
