@@ -32,7 +32,7 @@ sys.path.insert(0, str(BENCH.parent))
 from node_runs import REPO_ROOT  # noqa: E402  (also makes DDS local for this process)
 
 FULL = dict(live_s=300.0, memory_s=1800.0, throughput_s=20.0, throughput_pairs=3, sweep_points=64)
-QUICK = dict(live_s=30.0, memory_s=0.0, throughput_s=6.0, throughput_pairs=1, sweep_points=0)
+QUICK = dict(live_s=30.0, memory_s=0.0, throughput_s=4.0, throughput_pairs=2, sweep_points=0)
 
 
 def machine() -> dict:

@@ -329,7 +329,7 @@ def test_state_assembler_reset_discards_the_old_run_and_ignores_unused_parts():
 # ---------------------------------------------------------------------------------------------- docs in sync
 def test_every_parameter_is_documented():
     from pathlib import Path
-    doc = (Path(__file__).resolve().parents[1] / 'docs' / 'node.md').read_text()
+    doc = (Path(__file__).resolve().parents[1] / 'README.md').read_text()
     names = list(SIM_PARAMETERS)
     try:
         from catenary_ros.nodes.controller_node import CONTROLLER_PARAMETERS
@@ -337,4 +337,4 @@ def test_every_parameter_is_documented():
     except ImportError:       # no rclpy in this environment: the sim table is still checked
         pass
     missing = [n for n in names if f'| `{n}` |' not in doc]
-    assert not missing, f'docs/node.md lacks rows for {missing}'
+    assert not missing, f'README.md lacks rows for {missing}'
