@@ -499,15 +499,20 @@ def parse_model_config(data: Any, file: str = "<config>", text: str = "") -> Mod
     return dataclasses.replace(cfg, warnings=(warning,) if warning else ())
 
 
-def load_model_config(path: str | Path) -> ModelConfig:
-    """Read and validate a model YAML file."""
+def read_yaml(path: str | Path) -> tuple[Any, str]:
+    """(parsed data, text) of a YAML file; ConfigError naming the file on failure."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read the file: {exc.strerror or exc}") from None
     try:
-        data = yaml.safe_load(text)
+        return yaml.safe_load(text), text
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+
+
+def load_model_config(path: str | Path) -> ModelConfig:
+    """Read and validate a model YAML file."""
+    data, text = read_yaml(path)
     return parse_model_config(data, str(path), text)

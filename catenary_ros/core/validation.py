@@ -9,9 +9,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-import yaml
 
-from .config import ConfigError
+from .config import ConfigError, read_yaml
 from .statistics import ContactStatistics
 
 STATISTIC_KEYS = tuple(ContactStatistics.__dataclass_fields__)
@@ -118,15 +117,7 @@ def parse_ranges(data: Any, file: str = "<ranges>") -> ReferenceRanges:
 
 
 def load_ranges(path: str | Path) -> ReferenceRanges:
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read the file: {exc.strerror or exc}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    data, _text = read_yaml(path)
     return parse_ranges(data, str(path))
 
 
