@@ -14,7 +14,7 @@ run keeps what it measured):
   sweep       peak RSS of a 64-point speed sweep (`catenary run --speed ...`, bench_memory.py); full only
   memory      RSS of sim from start-up to the end of a 30-min continuous run (quick: the live run's)
 Keys of issue 5 at the top level of the JSON (null where a stage was skipped); the stages' own dicts below.
-See docs/benchmarks.md.
+See README.md, "Benchmarks".
 """
 from __future__ import annotations
 
