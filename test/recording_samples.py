@@ -1,5 +1,6 @@
 """Sample messages of the sim node's types, and helpers to write/compare them (recording tests)."""
 import math
+import threading
 from typing import List, Tuple
 
 import numpy as np
@@ -142,3 +143,34 @@ def assert_same(expected, actual, where='msg'):
         return
     for name in fields():
         assert_same(getattr(expected, name), getattr(actual, name), f'{where}.{name}')
+
+
+class SpinningNode:
+    """An rclpy node in its own context, spun by a background thread (test-side subscribers)."""
+
+    def __init__(self, name: str):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.running = False
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+
+    def start(self):
+        """Call after creating the subscriptions."""
+        self.running = True
+        self.thread.start()
+
+    def _spin(self):
+        while self.running and self.context.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self):
+        self.running = False
+        self.thread.join(timeout=5)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()

@@ -7,7 +7,6 @@ the node runs at real_time_factor 1).
 """
 import glob
 import signal
-import threading
 from pathlib import Path
 
 import pytest
@@ -18,6 +17,7 @@ from catenary_ros.recording.loader import inspect_recording, load_recording  # n
 from catenary_ros.recording.recover import recover  # noqa: E402
 from catenary_ros.recording.scan import scan  # noqa: E402
 from catenary_ros.recording.writer import RecorderOptions  # noqa: E402
+from recording_samples import SpinningNode  # noqa: E402
 
 FLUSH_INTERVAL_S = RecorderOptions().flush_interval_s
 SLACK_S = 0.3      # writer thread poll period + scheduling on a busy 2-core machine
@@ -58,37 +58,18 @@ def test_sigterm_leaves_a_complete_indexed_file(tmp_path, start_installed, wait_
         assert counts['/contact/force'] > 100 and counts['/clock'] == counts['/contact/force']
 
 
-class _ClockWatcher:
+class _ClockWatcher(SpinningNode):
     """Latest /clock seen by this process (the sim time the node had reached)."""
 
     def __init__(self):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
         from rosgraph_msgs.msg import Clock
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node('kill_test_clock', context=self.context)
+        super().__init__('kill_test_clock')
         self.latest_ns = None
         self.node.create_subscription(Clock, '/clock', self._on_clock, 100)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.running = True
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
+        self.start()
 
     def _on_clock(self, msg):
         self.latest_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
-
-    def _spin(self):
-        while self.running and self.context.ok():
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def close(self):
-        self.running = False
-        self.thread.join(timeout=5)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.context.try_shutdown()
 
 
 def test_sigkill_loses_at_most_the_open_chunk_and_recovers(tmp_path, start_installed, wait_until):

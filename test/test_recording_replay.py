@@ -1,5 +1,4 @@
 """The replay node (installed executable) republishes a recording with its original timing."""
-import threading
 
 import numpy as np
 import pytest
@@ -7,7 +6,7 @@ import pytest
 pytest.importorskip('rclpy')
 
 from catenary_ros.recording.writer import McapRecorder  # noqa: E402
-from recording_samples import make_message, qos  # noqa: E402
+from recording_samples import SpinningNode, make_message, qos  # noqa: E402
 
 TOPICS = ('/contact/force', '/catenary/uplift', '/clock')
 TIMING_TOLERANCE_S = 0.005
@@ -41,23 +40,15 @@ def recording(tmp_path_factory):
     return path, sent
 
 
-class Listener:
+class Listener(SpinningNode):
     """Subscribes to the topics from this (test) process and stamps arrivals."""
 
     def __init__(self, topics_types):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node('replay_listener', context=self.context)
+        super().__init__('replay_listener')
         self.received = {t: [] for t in topics_types}
         for topic, cls in topics_types.items():
             self.node.create_subscription(cls, topic, self._callback(topic), qos(100))
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.running = True
-        self.thread.start()
+        self.start()
 
     def _callback(self, topic):
         # The arrival time is the one the DDS reader of this process stamped on reception
@@ -66,17 +57,6 @@ class Listener:
         def on_message(msg, info):
             self.received[topic].append((info['received_timestamp'] * 1e-9, msg))
         return on_message
-
-    def _spin(self):
-        while self.running and self.context.ok():
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def close(self):
-        self.running = False
-        self.thread.join(timeout=5)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.context.try_shutdown()
 
 
 def _types(topics):
