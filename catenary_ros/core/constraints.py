@@ -126,6 +126,15 @@ class ConstraintSolver:
         self._superpose(contacts, force, s, slack, u_free)
         return force, s, du_new, slack, converged
 
+    def _next_slack_set(self, du_new, t0, slack: SlackSet) -> SlackSet:
+        """The droppers whose linear force law would be in compression (the current set when
+        droppers are not tension-only)."""
+        if not self.slack_enabled:
+            return slack
+        tension = self.kk * du_new
+        tension += t0
+        return self.slack_set(tension < 0.0)
+
     def _solve_single(self, c, u_free, head, t0, in_contact: bool, slack: SlackSet, du_free):
         """The active-set loop for one pantograph under the contact law (the
         common case), in scalars where the general loop has small matrices."""
@@ -161,12 +170,7 @@ class ConstraintSolver:
                 du_new += du_free
                 gap = r
             new_contact = p > 0.0 if in_contact else gap > 0.0
-            if self.slack_enabled:
-                tension = kk * du_new
-                tension += t0
-                new_slack = self.slack_set(tension < 0.0)
-            else:
-                new_slack = slack
+            new_slack = self._next_slack_set(du_new, t0, slack)
             converged = new_slack is slack and new_contact == in_contact
             if converged or attempt == MAX_ACTIVE_SET_PASSES - 1:
                 break  # (not converged: keep the last solve, a consistent pair of sets and forces)
@@ -194,12 +198,7 @@ class ConstraintSolver:
                 du_new += du_free
             if slack.size:
                 du_new += slack.coupling.dot(s)
-            if self.slack_enabled:
-                tension = kk * du_new
-                tension += t0
-                new_slack = self.slack_set(tension < 0.0)
-            else:
-                new_slack = slack
+            new_slack = self._next_slack_set(du_new, t0, slack)
             new_contact = in_contact if prescribed else self._contact_test(in_contact, force, s, slack, rhs,
                                                                            coupling, cross)
             converged = new_slack is slack and new_contact == in_contact
