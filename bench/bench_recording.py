@@ -81,6 +81,9 @@ MODES = {
     'record': (True, True, False),
     'record_inline': (True, False, False),
     'record_serialize_once': (True, True, True),
+    # the sim node's way: serialize once, one write_many() per step
+    'record_batched': (True, True, 'batched'),
+    'record_batched_inline': (True, False, 'batched'),
 }
 
 
@@ -105,6 +108,17 @@ def run(mode, sim_seconds, tmp, node):
     for _ in range(steps):
         res = sim.step(0.0)
         t_ns, msgs = messages_of_step(res)
+        if once == 'batched':
+            batch = [(topic, serialize_message(msg)) for topic, msg in msgs]
+            for topic, data in batch:
+                publishers[topic].publish(data)
+            if rec is not None:
+                t = time.perf_counter()
+                rec.write_many(batch, t_ns)
+                # per message, to compare with the other modes
+                write_us.extend([(time.perf_counter() - t) * 1e6 / len(batch)] * len(batch))
+                count += len(batch)
+            continue
         for topic, msg in msgs:
             if once:
                 msg = serialize_message(msg)       # published and recorded as the same bytes

@@ -100,8 +100,12 @@ def rates(fast_every=1, profile_every=50, diag_every=1000):
 
 
 def write_sample(recorder, steps: int, dt_ns: int = 1_000_000, every=None,
-                 t0_ns: int = 0) -> List[Tuple[str, int, int, object]]:
-    """Register all topics and write `steps` steps; returns [(topic, log_ns, pub_ns, msg)]."""
+                 t0_ns: int = 0, batched: bool = False) -> List[Tuple[str, int, int, object]]:
+    """Register all topics and write `steps` steps; returns [(topic, log_ns, pub_ns, msg)].
+
+    batched: as the sim node does, serialize and hand each step's run of messages with one
+    publish time to write_many() (the rest one by one with write())."""
+    from rclpy.serialization import serialize_message
     every = every or rates()
     types = topic_types()
     for topic, cls in types.items():
@@ -110,13 +114,23 @@ def write_sample(recorder, steps: int, dt_ns: int = 1_000_000, every=None,
     written = []
     for k in range(steps):
         time_ns = t0_ns + k * dt_ns
+        run = []
         for topic in types:
             if k % every[topic]:
                 continue
             msg = make_message(topic, k, time_ns)
             publish_ns = time_ns + 17 if topic == '/contact/in_contact' else time_ns
-            recorder.write(topic, msg, time_ns, publish_ns)
+            if not batched:
+                recorder.write(topic, msg, time_ns, publish_ns)
+            elif publish_ns == time_ns:
+                run.append((topic, serialize_message(msg)))
+            else:
+                recorder.write_many(tuple(t for t, _ in run), [d for _, d in run], time_ns)
+                run = []
+                recorder.write(topic, msg, time_ns, publish_ns)
             written.append((topic, time_ns, publish_ns, msg))
+        if run:
+            recorder.write_many(tuple(t for t, _ in run), [d for _, d in run], time_ns)
     return written
 
 

@@ -17,15 +17,16 @@ from recording_samples import assert_same, topic_types, write_sample  # noqa: E4
 STEPS = 300
 
 
-@pytest.fixture(scope='module', params=['background', 'inline'])
+@pytest.fixture(scope='module', params=['background', 'inline', 'background-batched'])
 def recording(request, tmp_path_factory):
     path = tmp_path_factory.mktemp('rt') / 'run.mcap'
     # small chunks, so the file has several chunks and message indexes to check
     options = RecorderOptions(chunk_size_bytes=16 * 1024,
-                              background=request.param == 'background')
+                              background=request.param != 'inline')
     rec = McapRecorder(str(path), options)
     written = write_sample(rec, STEPS, every={**{t: 1 for t in topic_types()},
-                                              '/catenary/wire_profile': 25, '/diagnostics': 100})
+                                              '/catenary/wire_profile': 25, '/diagnostics': 100},
+                           batched=request.param.endswith('batched'))
     rec.close()
     rec.close()  # idempotent
     assert rec.messages_written == len(written)
@@ -177,3 +178,36 @@ def test_close_while_another_thread_writes(tmp_path):
     thread.join(10)
     info = inspect_recording(path)               # complete and indexed
     assert 500 <= info.message_count <= rec.messages_written
+
+
+@pytest.mark.parametrize('fast', [True, False])
+def test_write_many_writes_the_same_bytes_as_write(tmp_path, fast):
+    """The batched path (BatchWriter.add_messages, or its per-message fallback) changes nothing in
+    the file: given the same CDR bytes (serialized once: rclpy leaves padding bytes undefined),
+    with the same chunk boundaries, both files are identical byte for byte."""
+    from rclpy.serialization import serialize_message
+    from recording_samples import make_message, qos
+    types = topic_types()
+    steps = [[(topic, serialize_message(make_message(topic, k, k * 1_000_000)))
+              for topic in types if k % {'/catenary/wire_profile': 25, '/diagnostics': 100}.get(topic, 1) == 0]
+             for k in range(170)]
+    files = []
+    for batched in (False, True):
+        path = tmp_path / f'batched_{batched}.mcap'
+        rec = McapRecorder(str(path), RecorderOptions(background=False, flush_interval_s=3600.0))
+        assert rec._writer.fast, 'mcap changed its Writer: BatchWriter falls back to add_message'
+        rec._writer.fast = fast
+        for topic, cls in types.items():
+            rec.register(topic, cls, qos(100))
+        for k, messages in enumerate(steps):
+            if batched:
+                rec.write_many(tuple(t for t, _ in messages), [d for _, d in messages], k * 1_000_000)
+            else:
+                for topic, data in messages:
+                    rec.write(topic, data, k * 1_000_000)
+            if k == 120:
+                rec.flush()   # a chunk boundary at the same place in both files
+        rec.close()
+        files.append(path.read_bytes())
+    assert len(files[0]) > 10_000
+    assert files[0] == files[1]

@@ -80,6 +80,15 @@ class RunRecording:
         except RuntimeError as exc:   # the writer's RecordingError (disk full, ...): stop recording, keep running
             self.fail(str(exc))
 
+    def write_many(self, topics: tuple, datas: list, log_time_ns: int) -> None:
+        """Record the messages of one step (CDR bytes datas[i] on topics[i]): one recorder call."""
+        if self.recorder is None:
+            return
+        try:
+            self.recorder.write_many(topics, datas, log_time_ns)
+        except RuntimeError as exc:
+            self.fail(str(exc))
+
     def fail(self, reason: str) -> None:
         rec, self.recorder = self.recorder, None
         self.failure = reason

@@ -237,6 +237,9 @@ class SimNode(Node):
             self._actuator_topics.append(sub.topic_name)
             self._actuators.append(ActuatorInput(self.p['actuator_timeout_s'], self.p['max_actuator_force_n']))
         self._rejects_reported = [0] * len(names)
+        # the recorder's layouts of a fast step (see _publish_fast), without and with /clock
+        fast_names = tuple(pubs[topic][1] for pubs in self._pub_topics for topic in m.FAST_TOPIC_TYPES)
+        self._fast_record_topics = (fast_names, (self._clock_topic,) + fast_names)
 
     def _update_rates(self) -> None:
         dt = self.sim.dt
@@ -381,10 +384,11 @@ class SimNode(Node):
             for topic in m.FAST_TOPIC_TYPES:
                 pub, name = pubs[topic]
                 sent.append((pub, name, data[topic]))
-        for pub, name, data in sent:
+        for pub, _, data in sent:
             pub.publish(data)
-            if rec is not None:
-                rec.write(name, data, t_ns)
+        if rec is not None:
+            topics = self._fast_record_topics[bool(self.p['publish_clock'])]
+            rec.write_many(topics, [data for _, _, data in sent], t_ns)
         if keep:
             self._last_control_msgs = [(pub, data) for pub, _, data in sent]
 

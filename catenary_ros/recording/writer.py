@@ -11,7 +11,9 @@ are lost (at most ~flush_interval_s of wall time, at most ~chunk_size_bytes of d
 rest can be rebuilt into a valid file by catenary_ros.recording.recover.
 
 Cost in the caller: write() serializes the message (so the caller may reuse it) and appends
-a tuple to a queue; a background thread feeds mcap's Writer, compresses and writes chunks.
+a tuple to a queue; write_many() queues the already-serialized messages of a whole step as one
+entry. A background thread feeds mcap's Writer (batch_writer.BatchWriter: one call per step),
+compresses and writes chunks.
 """
 import collections
 import dataclasses
@@ -20,17 +22,18 @@ import threading
 import time
 from typing import Dict, List, Optional
 
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType
 from mcap.writer import LIBRARY_IDENTIFIER as _MCAP_LIBRARY
 
+from .batch_writer import BatchWriter
 from .msg_definitions import full_definition_text, type_hash, type_name_of
 from .qos import profiles_to_yaml
 
 PROFILE = 'ros2'
 LIBRARY = f'catenary_ros.recording; {_MCAP_LIBRARY}'
-# Messages the writer thread handles before it lets other threads run (time.sleep(0)). Each hand-over of the
-# GIL costs the node's loop far more than the ~5 us per message (32: ~32 % fewer steps/s with recording at
-# real_time_factor 0; 128: ~20 %, bench/bench_live.py throughput), while 128 messages hold the GIL < 1 ms.
+# Queue entries (a message, or a step's messages) the writer thread handles before it lets other threads
+# run (time.sleep(0)). Each hand-over of the GIL costs the node's loop far more than writing one entry
+# (~1 us per message, ~5 us per step of 7), so hand-overs are rare, while 128 entries hold the GIL < 1 ms.
 _BATCH = 128
 _COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
                 'none': CompressionType.NONE}
@@ -49,7 +52,7 @@ class RecorderOptions:
     compression: str = 'zstd'             # 'zstd', 'lz4' or 'none'
     fsync: bool = True                    # fsync each chunk: the bound holds for power loss
     background: bool = True               # compress and write in a worker thread
-    max_pending_messages: int = 10_000    # write() waits when the worker is this far behind
+    max_pending_messages: int = 10_000    # write() waits when this many queue entries are pending
 
     def validate(self) -> None:
         if int(self.chunk_size_bytes) < 1:
@@ -129,6 +132,7 @@ class McapRecorder:
         self.messages_written = 0          # accepted by write()
         self.messages_dropped = 0          # write() after close()
         self._topics: Dict[str, _Topic] = {}
+        self._layouts: Dict[tuple, tuple] = {}    # write_many: topics -> channel ids
         self._schemas: Dict[str, int] = {}  # type name -> schema id
         # Everything that has to be repeated at the start of every split file, in order.
         self._preamble: list = []
@@ -232,6 +236,51 @@ class McapRecorder:
         if len(self._pending) > self.options.max_pending_messages:
             self._wait_for_worker()
 
+    def write_many(self, topics, datas, log_time_ns: int, publish_time_ns: Optional[int] = None) -> None:
+        """Record messages that share one time (a simulation step's), in order: topics[i] gets the
+        CDR bytes datas[i].
+
+        The cheap path for a loop that records every step: one queue entry and one writer call per
+        step, and the topics are resolved once per distinct `topics` tuple (pass the same tuple each
+        step). Bytes are checked in the writer thread: anything else stops the recording with an
+        error at the next call."""
+        if self._closed:
+            self.messages_dropped += len(datas)
+            return
+        if self._error is not None:
+            raise RecordingError(f'{self.path}: recording failed: {self._error}')
+        channels = self._layouts.get(topics) if type(topics) is tuple else None
+        if channels is None:
+            channels = self._layout(topics)
+        if len(datas) != len(channels):
+            raise ValueError(f'write_many: {len(channels)} topics but {len(datas)} messages')
+        log_time_ns = int(log_time_ns)
+        publish_time_ns = log_time_ns if publish_time_ns is None else int(publish_time_ns)
+        if log_time_ns < 0 or publish_time_ns < 0:
+            raise ValueError(f'negative time ({log_time_ns}, {publish_time_ns})')
+        if not channels:
+            return
+        self.messages_written += len(channels)
+        command = ('messages', log_time_ns, publish_time_ns, channels, datas)
+        if self._worker is None:
+            self._submit(command)
+            return
+        self._pending.append(command)
+        if len(self._pending) > self.options.max_pending_messages:
+            self._wait_for_worker()
+
+    def _layout(self, topics) -> tuple:
+        channels = []
+        for topic in topics:
+            info = self._topics.get(topic)
+            if info is None:
+                raise KeyError(f'{topic}: not registered with the recorder')
+            channels.append(info.channel_id)
+        channels = tuple(channels)
+        if type(topics) is tuple:
+            self._layouts[topics] = channels
+        return channels
+
     def flush(self) -> None:
         """Close the open chunk now and hand everything to the OS (and disk, with fsync)."""
         if self._closed:
@@ -325,8 +374,11 @@ class McapRecorder:
         try:
             while pending and self._error is None:
                 command = pending.popleft()
-                if command[0] == 'message':
+                kind = command[0]
+                if kind == 'message':
                     write_message(command[1], command[2], command[3], command[4])
+                elif kind == 'messages':
+                    self._write_messages(command[1], command[2], command[3], command[4])
                 else:
                     self._apply(command)
                 done += 1
@@ -386,6 +438,30 @@ class McapRecorder:
         elif self._chunk_opened_at is None:
             self._chunk_opened_at = time.monotonic()
 
+    def _write_messages(self, log_time, publish_time, channels, datas) -> None:
+        # write_many's entry: the same as _write_message for each message, with one writer call.
+        if self._splitting and self._rotate_due(log_time):
+            self._rotate()
+        if self._file_first_log_ns is None:
+            self._file_first_log_ns = log_time
+        for data in datas:
+            if type(data) is not bytes:
+                raise TypeError(f'write_many takes CDR bytes, got {type(data).__name__}')
+        sequences = self._sequence
+        numbers = []
+        for channel_id in channels:
+            sequence = sequences.get(channel_id, 0)
+            sequences[channel_id] = sequence + 1
+            numbers.append(sequence)
+        file = self._file
+        size_before = file.size
+        self._writer.add_messages(log_time, publish_time, channels, numbers, datas)
+        if file.size != size_before:
+            self._chunk_opened_at = None
+            self._sync()
+        elif self._chunk_opened_at is None:
+            self._chunk_opened_at = time.monotonic()
+
     def _note_chunk_content(self) -> None:
         if self._chunk_opened_at is None:
             self._chunk_opened_at = time.monotonic()
@@ -425,7 +501,7 @@ class McapRecorder:
     def _open_file(self, path: str) -> None:
         self._file = _AppendFile(path)
         self.paths.append(path)
-        self._writer = Writer(self._file, chunk_size=int(self.options.chunk_size_bytes),
+        self._writer = BatchWriter(self._file, chunk_size=int(self.options.chunk_size_bytes),
                               compression=_COMPRESSION[self.options.compression])
         self._writer.start(profile=PROFILE, library=LIBRARY)
         self._file_first_log_ns = None
