@@ -108,6 +108,34 @@ def test_pacer_counts_late_ticks_and_rebases_instead_of_drifting():
     assert pacer.steps_due(now) < 0.1 / 0.001 + 2            # never asks for more than max_lag of catch-up
 
 
+def test_pacer_catches_up_a_stall_shorter_than_max_lag_and_drops_a_longer_one():
+    pacer = Pacer(dt_s=0.001, real_time_factor=1.0, late_after_s=0.002, max_lag_s=1.0)
+    pacer.restart(0.0)
+    now, ran = 0.0, 0
+
+    def tick(capacity):     # a tick runs what is due, up to what the machine manages in it
+        nonlocal ran
+        done = min(pacer.steps_due(now), capacity)
+        ran += done
+        pacer.tick_done(done, now)
+
+    for _ in range(50):          # on schedule: 2 steps per 2 ms tick
+        now += 0.002
+        tick(10)
+    now += 0.3                   # the process is stalled for 0.3 s
+    tick(10)
+    assert pacer.rebases == 0 and pacer.late_ticks >= 1
+    for _ in range(100):         # the machine runs 5x real time: the backlog goes in ~75 ms
+        now += 0.002
+        tick(10)
+    assert pacer.lag_s(now) < 0.002
+    assert ran == int(round(now / 0.001))     # the run's factor is the requested one: nothing dropped
+    now += 1.5                   # a stall longer than max_lag_s is dropped, not sprinted after
+    tick(10)
+    assert pacer.rebases == 1
+    assert ran < int(round(now / 0.001)) - 1000
+
+
 def test_pacer_no_late_tick_when_stopped_by_protocol():
     pacer = Pacer(dt_s=0.001, real_time_factor=1.0, late_after_s=0.002)
     pacer.restart(0.0)

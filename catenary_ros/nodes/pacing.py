@@ -4,11 +4,12 @@ Pure logic, no ROS. The sim node's timer fires every few milliseconds (one rclpy
 would cost more than the step itself in Python); at each tick the Pacer says how many steps are due so that
 simulated time = real_time_factor x wall time since the schedule's anchor, and the node runs them (catch-up).
 
-Under overload the node cannot run all due steps. It does not hide that: a tick that ends more than
-`late_after_s` (one tick period) behind the schedule is a *late tick* (counted), and when the backlog exceeds
-`max_lag_s` of wall time the schedule is re-anchored at "now" (a *rebase*, counted) instead of running ever
-further behind and later sprinting to catch up. The achieved factor then simply is lower than requested, which
-RtfMeter reports.
+A stall (the machine, the executor) leaves a backlog of due steps, which the following ticks catch up: the
+node then runs faster than real time until it is on schedule, so the achieved factor over a run stays the
+requested one. It does not hide lateness: a tick that ends more than `late_after_s` (one tick period) behind
+the schedule is a *late tick* (counted). Under overload, or after a stall longer than `max_lag_s` (the
+`max_catch_up_s` parameter), the schedule is re-anchored at "now" (a *rebase*, counted) instead of running
+ever further behind; the achieved factor then is lower than requested, which RtfMeter reports.
 """
 from __future__ import annotations
 

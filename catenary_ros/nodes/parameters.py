@@ -118,6 +118,11 @@ SIM_PARAMETERS = spec_table([
     ParamSpec('tick_period_s', float, 0.002,
               'Period of the steady-clock timer that runs the due physics steps (several per tick).',
               applies=ON_RESET, low=0.0002, high=0.1, unit='s'),
+    ParamSpec('max_catch_up_s', float, 1.0,
+              'Backlog a real-time schedule catches up after a stall (the node then runs faster than '
+              'real time until on schedule again); a larger backlog is dropped instead (a rebase, counted '
+              'in /diagnostics), so simulated time falls behind wall time for good.',
+              applies=ON_RESET, low=0.0, high=60.0, unit='s'),
     ParamSpec('run_mode', str, 'single',
               'single: one pass over the line, then statistics in the log and idle (or exit, see '
               'exit_at_end); loop: restart from the start of the line after each pass; continuous: the core\'s '

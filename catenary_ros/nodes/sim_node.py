@@ -45,8 +45,6 @@ NODE_NAME = 'sim'
 #: Longest a tick keeps stepping before it returns to the executor (services, commands, diagnostics stay
 #: responsive even when real_time_factor is 0 or the loop is overloaded).
 TICK_BUDGET_S = 0.01
-#: A backlog longer than this (wall time) is dropped from the schedule (counted as a rebase; see pacing.py).
-MAX_LAG_S = 0.1
 #: Lockstep, first wait after start/reset: the state is sent again this often until a controller answers, in
 #: case the controller's first message got lost while its DDS endpoints were still being matched.
 LOCKSTEP_REPUBLISH_S = 0.2
@@ -169,7 +167,7 @@ class SimNode(Node):
         self._update_rates()
         self._gate = LockstepGate(p['control_period_steps'], p['lockstep_timeout_s']) if self._lockstep else None
         self._tick_period_s = p['tick_period_s']
-        self._pacer = Pacer(sim.dt, p['real_time_factor'], self._tick_period_s, MAX_LAG_S)
+        self._pacer = Pacer(sim.dt, p['real_time_factor'], self._tick_period_s, p['max_catch_up_s'])
         if self._loop_stats is None:
             self._loop_stats = LoopStats(self._tick_period_s)   # kept over resets: figures of the node's life
         self._loop_stats.tick_period_s = self._tick_period_s
