@@ -17,6 +17,17 @@ to its LAPACK lower bound, and the batch real-time factor of a full pass.
    the seed line at 300 km/h (end='line'), construction included, at the
    config's default settings and at element 1.0 m / dt 2 ms (converged, see
    the README's convergence study) when those differ. One core.
+3. The reduced (modal) method (catenary_ros/core/modal.py, ``numerics:
+   {method: modal}``) at its converged settings (modes up to 150 Hz, the
+   default 0.5 m / 1 ms): ``reduced_step_us`` (median CPU us per step over
+   blocks of a single pass, spans 2-8, each block next to a block of direct
+   steps of the same run and a bare dpbtrs block: ``reduced_to_direct`` and
+   ``reduced_step_ratio`` are medians over those adjacent triples) and
+   ``batch_rtf_reduced`` (a full pass at 300 km/h, construction included, the
+   modal basis read from its on-disk cache; ``batch_rtf_reduced_stepping``
+   without the construction). A cold cache costs the eigen-solve once
+   (``reduced_basis_compute_s``); --quick skips the reduced stage when the
+   basis is not cached yet.
 
     PYTHONPATH=. python bench/bench_core.py [--quick] [--out bench/results_core.json]
 
@@ -40,6 +51,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from catenary_ros.core.config import load_model_config  # noqa: E402
 from catenary_ros.core.simulation import Simulation  # noqa: E402
+from catenary_ros.core import modal  # noqa: E402
 
 SEED = ROOT / "config" / "seed_ktx.yaml"
 SPEED_KMH = 300.0
@@ -93,6 +105,76 @@ def batch_rtf(speed_kmh: float = SPEED_KMH, **overrides) -> dict:
             "step_us_first_pass": 1e6 * (cpu - setup) / steps}
 
 
+def _modal_cfg():
+    return load_model_config(SEED).with_numerics(method="modal")
+
+
+def reduced_basis(quick: bool) -> dict | None:
+    """Make sure the modal basis is cached (its eigen-solve timed if it was not); None: not cached and quick."""
+    cfg = _modal_cfg()
+    model = modal.CatenaryModel(cfg)
+    directory = modal.modal_cache_dir()
+    path = None if directory is None else directory / f"modal-{modal.cache_key(model, cfg.numerics.modal_cutoff_hz)}.npz"
+    cached = path is not None and path.is_file()
+    if not cached and quick:
+        return None
+    t = time.process_time()
+    basis = modal.modal_basis(model, cfg.numerics.modal_cutoff_hz)
+    return {"cutoff_hz": cfg.numerics.modal_cutoff_hz, "n_modes": basis.n_modes, "unknowns": model.n_free,
+            "was_cached": cached, "reduced_basis_compute_s": None if cached else time.process_time() - t,
+            "cache": str(path)}
+
+
+def reduced_step_cost(blocks: int = 7, steps_per_block: int = 300, speed_kmh: float = SPEED_KMH) -> dict:
+    """Median CPU us per modal step, per direct step and per bare dpbtrs, blocks interleaved (one pass each)."""
+    direct = Simulation(load_model_config(SEED), speed_kmh=speed_kmh, end="line")
+    reduced = Simulation(_modal_cfg(), speed_kmh=speed_kmh, end="line")
+    span = direct.cfg.line.span_length_m
+    for sim in (direct, reduced):
+        while sim.position_m.max() < 2 * span:
+            sim.step()
+    rhs = np.random.default_rng(0).standard_normal(direct.model.n_free) * 1e-3
+    red_t, dir_t, solve_t = [], [], []
+    for _ in range(blocks):
+        if reduced.position_m.max() > 8 * span - steps_per_block * reduced.dt * reduced.speed_mps:
+            break
+        t = time.process_time()
+        for _ in range(steps_per_block):
+            reduced.step()
+        red_t.append((time.process_time() - t) / steps_per_block)
+        t = time.process_time()
+        for _ in range(steps_per_block):
+            direct.step()
+        dir_t.append((time.process_time() - t) / steps_per_block)
+        t = time.process_time()
+        for _ in range(steps_per_block):
+            dpbtrs(direct._factor, rhs)
+        solve_t.append((time.process_time() - t) / steps_per_block)
+    red, dirs, sol = np.array(red_t), np.array(dir_t), np.array(solve_t)
+    return {"reduced_step_us": 1e6 * float(np.median(red)), "direct_step_us": 1e6 * float(np.median(dirs)),
+            "lapack_bound_us": 1e6 * float(np.median(sol)),
+            "reduced_to_direct": float(np.median(red / dirs)), "reduced_step_ratio": float(np.median(red / sol)),
+            "blocks": len(red), "n_modes": reduced.basis.n_modes, "cutoff_hz": reduced.cutoff_hz,
+            "active_set_failures": reduced.active_set_failures}
+
+
+def batch_rtf_reduced(speed_kmh: float = SPEED_KMH) -> dict:
+    """batch_rtf() of the modal method (basis from the cache)."""
+    t_wall, t_cpu = time.perf_counter(), time.process_time()
+    sim = Simulation(_modal_cfg(), speed_kmh=speed_kmh, end="line")
+    setup = time.process_time() - t_cpu
+    steps = 0
+    while not sim.finished:
+        sim.step()
+        steps += 1
+    cpu = time.process_time() - t_cpu
+    return {"speed_kmh": speed_kmh, "method": "modal", "cutoff_hz": sim.cutoff_hz, "n_modes": sim.basis.n_modes,
+            "element_length_m": sim.cfg.simulation.element_length_m, "time_step_s": sim.dt, "steps": steps,
+            "simulated_s": sim.time_s, "setup_cpu_s": setup, "cpu_s": cpu, "wall_s": time.perf_counter() - t_wall,
+            "batch_rtf": sim.time_s / cpu, "batch_rtf_stepping": sim.time_s / (cpu - setup),
+            "step_us_first_pass": 1e6 * (cpu - setup) / steps}
+
+
 def machine() -> dict:
     model = platform.processor()
     try:
@@ -120,6 +202,18 @@ def run(quick: bool = False) -> dict:
     if (default_h, dt) != (CONVERGED["element_length_m"], CONVERGED["time_step_s"]):
         result["batch_converged"] = batch_rtf(**CONVERGED)
         result["step_cost_converged"] = step_cost(blocks=3 if quick else 7, **CONVERGED)
+    basis = reduced_basis(quick)
+    result["reduced_basis"] = basis
+    if basis is not None:
+        steps_r = reduced_step_cost(blocks=3 if quick else 7)
+        batch_r = batch_rtf_reduced()
+        # the direct pass again, right after the reduced one: the two RTFs side by side under the same load
+        direct_again = batch_rtf()
+        result.update(reduced_step_cost=steps_r, batch_reduced=batch_r, batch_direct_beside_reduced=direct_again,
+                      reduced_step_us=steps_r["reduced_step_us"], reduced_to_direct=steps_r["reduced_to_direct"],
+                      reduced_step_ratio=steps_r["reduced_step_ratio"], batch_rtf_reduced=batch_r["batch_rtf"],
+                      batch_rtf_reduced_stepping=batch_r["batch_rtf_stepping"],
+                      reduced_basis_compute_s=basis["reduced_basis_compute_s"])
     return result
 
 
@@ -138,6 +232,15 @@ def print_table(result: dict) -> None:
                   f'dt {1e3 * b["time_step_s"]:g} ms: real-time factor {b["batch_rtf"]:.1f} '
                   f'({b["simulated_s"]:.2f} s simulated in {b["cpu_s"]:.2f} s CPU, setup {b["setup_cpu_s"]:.2f} s; '
                   f'{b["step_us_first_pass"]:.0f} us per step on the first pass)')
+    if result.get("batch_reduced"):
+        r, b, d = result["reduced_step_cost"], result["batch_reduced"], result["batch_direct_beside_reduced"]
+        print(f'reduced (modal, {b["n_modes"]} modes <= {b["cutoff_hz"]:g} Hz, 0.5 m, 1 ms): step {r["reduced_step_us"]:.1f} us '
+              f'beside direct {r["direct_step_us"]:.1f} us (ratio {r["reduced_to_direct"]:.2f}) and dpbtrs '
+              f'{r["lapack_bound_us"]:.1f} us (ratio {r["reduced_step_ratio"]:.2f}); full pass: real-time factor '
+              f'{b["batch_rtf"]:.1f} (setup {b["setup_cpu_s"]:.2f} s; stepping only {b["batch_rtf_stepping"]:.1f}) '
+              f'beside direct {d["batch_rtf"]:.1f}')
+    elif "reduced_basis" in result:
+        print("reduced (modal): skipped, its basis is not cached yet (run bench/bench_core.py once without --quick)")
     m = result["machine"]
     print(f'machine: {m["cpu"]}, {m["cpus"]} CPUs, load {m["load_avg_1min"]:.2f}; '
           f'python {m["python"]}, numpy {m["numpy"]}, scipy {m["scipy"]}')

@@ -6,7 +6,8 @@
 
 Stages, in this order (each one alone on the machine; results.json is rewritten after each, so an interrupted
 run keeps what it measured):
-  core        bench_core.run(): step cost vs the LAPACK banded-solve bound, batch real-time factor
+  core        bench_core.run(): step cost vs the LAPACK banded-solve bound, batch real-time factor; the same for
+              the reduced (modal) method beside the direct one
   throughput  sim at real_time_factor 0 with and without recording, alternated: steps/s, recording overhead
   live        sim at 1 kHz, real time, all fast topics every step, recording, continuous, with a command probe:
               achieved factor, tick/step lateness, deadline misses, command-to-effect latency, plus a bare
@@ -84,6 +85,11 @@ def summary_keys(r: dict) -> dict:
         'step_ratio': core.get('step_ratio'),
         'batch_rtf': batch_rtf,
         'batch_rtf_converged': _get(core, 'batch_converged', 'batch_rtf'),
+        'reduced_step_us': core.get('reduced_step_us'),
+        'reduced_to_direct': core.get('reduced_to_direct'),
+        'reduced_step_ratio': core.get('reduced_step_ratio'),
+        'batch_rtf_reduced': core.get('batch_rtf_reduced'),
+        'batch_rtf_reduced_stepping': core.get('batch_rtf_reduced_stepping'),
         'batch_converged_settings': None if _get(core, 'batch_converged') is None else
         f"element {_get(core, 'batch_converged', 'element_length_m')} m, dt {_get(core, 'batch_converged', 'time_step_s')} s",
         'live_rtf': _get(live, 'sim', 'real_time_factor_achieved_overall'),
@@ -120,7 +126,11 @@ def table(results: dict) -> str:
         ('step / bound', _fmt(k['step_ratio'], '.2f'), '<= 2'),
         ('batch real-time factor (config defaults)', _fmt(k['batch_rtf'], '.2f'), ''),
         (f'batch real-time factor ({k.get("batch_converged_settings") or "converged"})',
-         _fmt(k.get('batch_rtf_converged'), '.2f'), '>= 10 (direct), >= 50 (reduced)'),
+         _fmt(k.get('batch_rtf_converged'), '.2f'), '>= 10 (direct)'),
+        ('reduced (modal) step [us] / to direct / to bound', ' / '.join(_fmt(k.get(x), f) for x, f in (
+            ('reduced_step_us', '.1f'), ('reduced_to_direct', '.2f'), ('reduced_step_ratio', '.2f'))), ''),
+        ('batch real-time factor, reduced (with setup / stepping)', ' / '.join(_fmt(k.get(x), '.2f') for x in (
+            'batch_rtf_reduced', 'batch_rtf_reduced_stepping')), '>= 50 (reduced)'),
         ('live real-time factor', _fmt(k['live_rtf'], '.4f'), '1.00 +- 0.5 %'),
         ('live tick lateness p50 / p99 / max [ms]', ' / '.join(_fmt(k[x], '.2f') for x in (
             'live_p50_late_ms', 'live_p99_late_ms', 'live_max_late_ms')), 'p99 < 1'),

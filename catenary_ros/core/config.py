@@ -139,6 +139,15 @@ class SimulationConfig:
 
 
 @dataclass(frozen=True)
+class NumericsConfig:
+    """How the catenary is solved: ``direct`` (the full banded mesh every step,
+    simulation.py) or ``modal`` (the modes of the taut catenary up to
+    ``modal_cutoff_hz`` plus a static correction for the rest, modal.py)."""
+    method: str = "direct"  # direct | modal
+    modal_cutoff_hz: float = 150.0
+
+
+@dataclass(frozen=True)
 class AnalysisConfig:
     window_spans: tuple[int, int]  # first and last analysed span, 1-based, inclusive
     filter_cutoff_hz: float
@@ -166,6 +175,7 @@ class ModelConfig:
     pantographs: tuple[PantographConfig, ...]
     simulation: SimulationConfig
     analysis: AnalysisConfig
+    numerics: NumericsConfig = NumericsConfig()
     source_path: Path | None = None
     source_text: str = ""
     warnings: tuple[str, ...] = field(default=())
@@ -199,6 +209,10 @@ class ModelConfig:
         """A copy with some ``simulation`` fields replaced (speed_kmh, time_step_s, ...)."""
         sim = dataclasses.replace(self.simulation, **simulation_fields)
         return dataclasses.replace(self, simulation=sim)
+
+    def with_numerics(self, **numerics_fields: Any) -> "ModelConfig":
+        """A copy with some ``numerics`` fields replaced (method, modal_cutoff_hz)."""
+        return dataclasses.replace(self, numerics=dataclasses.replace(self.numerics, **numerics_fields))
 
     def with_pantographs(self, pantographs: Sequence[PantographConfig]) -> "ModelConfig":
         return dataclasses.replace(self, pantographs=tuple(pantographs))
@@ -480,6 +494,20 @@ def parse_model_config(data: Any, file: str = "<config>", text: str = "") -> Mod
         span_length_m=line.span_length_m,
     )
     ans.done()
+
+    ns = top.section("numerics", {})
+    numerics = NumericsConfig(
+        method=ns.text("method", "direct", choices=("direct", "modal")),
+        modal_cutoff_hz=ns.number("modal_cutoff_hz", NumericsConfig.modal_cutoff_hz, min=0.0, min_exclusive=True,
+                                  max=1000.0),
+    )
+    if numerics.modal_cutoff_hz <= analysis.filter_cutoff_hz:
+        ns.fail("modal_cutoff_hz", f"{numerics.modal_cutoff_hz:g} Hz must be above the "
+                f"{analysis.filter_cutoff_hz:g} Hz of analysis.filter_cutoff_hz")
+    if numerics.method == "modal" and integrator.scheme != "newmark":
+        ns.fail("method", f"modal is implemented for simulation.integrator.scheme newmark only, "
+                f"got {integrator.scheme!r}")
+    ns.done()
     top.done()
 
     if 0.5 / simulation.time_step_s <= analysis.filter_cutoff_hz:
@@ -490,7 +518,7 @@ def parse_model_config(data: Any, file: str = "<config>", text: str = "") -> Mod
         name=name, description=description, line=line, contact_wire=contact_wire,
         messenger_wire=messenger, droppers=droppers, messenger_support=messenger_support,
         steady_arm=steady_arm, damping=damping, contact_stiffness_n_m=contact_stiffness,
-        pantographs=pantographs, simulation=simulation, analysis=analysis,
+        pantographs=pantographs, simulation=simulation, analysis=analysis, numerics=numerics,
         source_path=Path(file) if file and not file.startswith("<") else None, source_text=text,
     )
     error, warning = cfg.speed_problems(simulation.speed_kmh)

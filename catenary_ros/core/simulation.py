@@ -255,8 +255,19 @@ class Simulation:
     ``end``: 'line' (single pass ends when the leading pantograph reaches the
     end of the line) or 'window' (when the last one has passed the analysed
     spans). ``prescribed_force_n``: replace the pantographs by a constant
-    moving force (the moving-load analysis).
+    moving force (the moving-load analysis). With ``numerics.method: modal``
+    in the config the constructor returns a modal.ModalSimulation (the same
+    interface, the reduced formulation).
     """
+
+    def __new__(cls, cfg: ModelConfig | None = None, *args, **kwargs):
+        # ``numerics: {method: modal}`` in the config: the reduced formulation
+        # (modal.py), built through the same constructor so every caller
+        # (CLI, analyses, the ROS node) picks it up from the config alone.
+        if cls is Simulation and getattr(getattr(cfg, "numerics", None), "method", "direct") == "modal":
+            from .modal import ModalSimulation
+            return super().__new__(ModalSimulation)
+        return super().__new__(cls)
 
     def __init__(self, cfg: ModelConfig, speed_kmh: float | None = None, time_step_s: float | None = None,
                  continuous: bool = False, end: str = "line", element_length_m: float | None = None,
