@@ -113,8 +113,9 @@ def run(mode, sim_seconds, tmp, node):
             for topic, data in batch:
                 publishers[topic].publish(data)
             if rec is not None:
+                topics, datas = tuple(t for t, _ in batch), [d for _, d in batch]
                 t = time.perf_counter()
-                rec.write_many(batch, t_ns)
+                rec.write_many(topics, datas, t_ns)
                 # per message, to compare with the other modes
                 write_us.extend([(time.perf_counter() - t) * 1e6 / len(batch)] * len(batch))
                 count += len(batch)

@@ -143,12 +143,12 @@ def test_close_from_inside_a_write_like_a_signal_handler(tmp_path):
     path = tmp_path / 'sig.mcap'
     rec = McapRecorder(str(path), RecorderOptions(background=False))
     rec.register('/flag', Bool, None)
-    original = rec._write_message
 
-    def interrupted(*args):
-        original(*args)
-        rec.close()          # runs while write() is still inside the writer
-    rec._write_message = interrupted
+    class Interrupting(dict):
+        def get(self, *args):
+            rec.close()      # runs while write() is still filling the chunk
+            return dict.get(self, *args)
+    rec._sequence = Interrupting()
     rec.write('/flag', Bool(data=True), 1)
     rec.write('/flag', Bool(data=False), 2)      # after the close: dropped, no exception
     assert rec.closed and rec.messages_dropped == 1
@@ -180,23 +180,24 @@ def test_close_while_another_thread_writes(tmp_path):
     assert 500 <= info.message_count <= rec.messages_written
 
 
-@pytest.mark.parametrize('fast', [True, False])
-def test_write_many_writes_the_same_bytes_as_write(tmp_path, fast):
-    """The batched path (BatchWriter.add_messages, or its per-message fallback) changes nothing in
-    the file: given the same CDR bytes (serialized once: rclpy leaves padding bytes undefined),
-    with the same chunk boundaries, both files are identical byte for byte."""
+def test_packed_chunks_are_the_bytes_mcaps_own_writer_writes(tmp_path):
+    """The recorder packs message records itself (open_chunk.py, BatchWriter.add_chunk). Given
+    the same CDR bytes (serialized once: rclpy leaves padding bytes undefined) and the same chunk
+    boundaries, its file is identical byte for byte to the one mcap's Writer.add_message makes,
+    through write() or write_many()."""
     from rclpy.serialization import serialize_message
     from recording_samples import make_message, qos
     types = topic_types()
+    rates = {'/catenary/wire_profile': 25, '/diagnostics': 100}
     steps = [[(topic, serialize_message(make_message(topic, k, k * 1_000_000)))
-              for topic in types if k % {'/catenary/wire_profile': 25, '/diagnostics': 100}.get(topic, 1) == 0]
+              for topic in types if k % rates.get(topic, 1) == 0]
              for k in range(170)]
-    files = []
-    for batched in (False, True):
-        path = tmp_path / f'batched_{batched}.mcap'
+    files = {}
+    for batched, fast in ((False, True), (True, True), (True, False)):
+        path = tmp_path / f'batched_{batched}_fast_{fast}.mcap'
         rec = McapRecorder(str(path), RecorderOptions(background=False, flush_interval_s=3600.0))
         assert rec._writer.fast, 'mcap changed its Writer: BatchWriter falls back to add_message'
-        rec._writer.fast = fast
+        rec._writer.fast = fast        # False: every message through mcap's own add_message()
         for topic, cls in types.items():
             rec.register(topic, cls, qos(100))
         for k, messages in enumerate(steps):
@@ -206,8 +207,10 @@ def test_write_many_writes_the_same_bytes_as_write(tmp_path, fast):
                 for topic, data in messages:
                     rec.write(topic, data, k * 1_000_000)
             if k == 120:
-                rec.flush()   # a chunk boundary at the same place in both files
+                rec.flush()   # a chunk boundary at the same place in all files
         rec.close()
-        files.append(path.read_bytes())
-    assert len(files[0]) > 10_000
-    assert files[0] == files[1]
+        files[(batched, fast)] = path.read_bytes()
+    reference = files[(True, False)]
+    assert len(reference) > 10_000
+    assert files[(False, True)] == reference
+    assert files[(True, True)] == reference

@@ -1,42 +1,39 @@
-"""mcap's Writer plus one call that adds the messages of a whole simulation step.
+"""mcap's Writer plus one call that writes a whole chunk of already packed message records.
 
-Why: mcap.writer.Writer.add_message builds a Message record object and writes it field by field
-(~3.3 us per message here); at ~7 messages per physics step and several thousand steps per second
-that alone took ~15 % of the sim node's throughput, in a thread that shares the GIL with the loop.
-add_messages() writes the same bytes (one precompiled struct per record header) and keeps the
-writer's statistics, message indexes and chunk bound exactly as add_message() would, so the file
-is byte for byte the one the per-message path writes (test_recording_writer checks that).
+Why: mcap.writer.Writer.add_message builds a Message record object and writes it field by
+field (~3.3 us per message here); at ~7 messages per physics step and several thousand steps
+per second that alone took ~15 % of the sim node's throughput. The recorder packs the same
+records itself (open_chunk.OpenChunk); add_chunk() hands them to the Writer with their
+message indexes and statistics, exactly as add_message() would have left them, and closes
+the chunk (compression, chunk index). The file is byte for byte the one the per-message
+path writes (test_recording_roundtrip checks that).
 
 It reaches into the Writer's private state (name-mangled attributes of mcap 1.6, the version
-requirements.txt pins). If a different mcap lacks them, `fast` is False and add_messages() falls
-back to add_message() per message: slower, never wrong.
+requirements.txt pins). If a different mcap lacks them, `fast` is False and add_chunk()
+replays the records through add_message(): slower, never wrong.
 """
 from __future__ import annotations
-
-import itertools
-import struct
-from typing import Sequence
 
 from mcap.opcode import Opcode
 from mcap.records import MessageIndex
 from mcap.writer import Writer
 
-#: opcode, record length, channel id, sequence, log time, publish time (the Message record header)
-_MESSAGE_HEADER = struct.Struct('<BQHIQQ')
-_MESSAGE_FIXED_BYTES = 2 + 4 + 8 + 8
-_MESSAGE_OPCODE = int(Opcode.MESSAGE)   # a plain int packs faster than the IntEnum
+from .open_chunk import OpenChunk
 
 
 class _PackedMessageIndex(MessageIndex):
-    """A MessageIndex record written with one struct call: mcap's write() makes two calls per
-    message, which took a quarter of the recorder's time."""
+    """A MessageIndex record whose entries are already packed (OpenChunk.build): mcap's
+    write() makes two calls per message, which took a quarter of the recorder's time."""
+
+    def __init__(self, channel_id: int, packed: bytes):
+        super().__init__(channel_id=channel_id, records=[])
+        self.packed = packed
 
     def write(self, stream) -> None:
-        n = len(self.records)
         stream.start_record(Opcode.MESSAGE_INDEX)
         stream.write2(self.channel_id)
-        stream.write4(n * 16)
-        stream.write(struct.pack(f'<{2 * n}Q', *itertools.chain.from_iterable(self.records)))
+        stream.write4(len(self.packed))
+        stream.write(self.packed)
         stream.finish_record()
 
 
@@ -47,49 +44,38 @@ class BatchWriter(Writer):
         builder = getattr(self, '_Writer__chunk_builder', None)
         self.fast = (builder is not None
                      and hasattr(self, '_Writer__statistics')
-                     and hasattr(self, '_Writer__maybe_finalize_chunk')
+                     and hasattr(self, '_Writer__finalize_chunk')
                      and hasattr(getattr(builder, 'record_writer', None), '_buffer')
                      and hasattr(builder, 'message_indices'))
 
-    def add_messages(self, log_time: int, publish_time: int, channel_ids: Sequence[int],
-                     sequences: Sequence[int], datas: Sequence[bytes]) -> None:
-        """Add messages that share log and publish time, in order: message i is datas[i] on
-        channel_ids[i] with sequences[i]."""
-        if not self.fast:
-            for channel_id, sequence, data in zip(channel_ids, sequences, datas):
-                self.add_message(channel_id, log_time, data, publish_time, sequence)
+    def add_chunk(self, chunk: OpenChunk) -> None:
+        """Write the chunk's messages as one MCAP chunk (with any schema and channel records
+        registered since the last chunk in front of them, as mcap does)."""
+        if not chunk.count:
             return
-        if not datas:
+        if not self.fast:
+            for channel_id, sequence, log_time, publish_time, data in chunk.messages():
+                self.add_message(channel_id, log_time, data, publish_time, sequence)
+            self.flush()
             return
         builder = self._Writer__chunk_builder
+        if builder.num_messages:       # messages added through add_message(): their own chunk first
+            self.flush()
         stats = self._Writer__statistics
         buffer = builder.record_writer._buffer
-        indices = builder.message_indices
-        counts = stats.channel_message_counts
-        pack = _MESSAGE_HEADER.pack
-        offset = buffer.tell()
-        parts = []
-        for channel_id, sequence, data in zip(channel_ids, sequences, datas):
-            index = indices.get(channel_id)
-            if index is None:
-                index = indices[channel_id] = _PackedMessageIndex(channel_id=channel_id, records=[])
-            index.records.append((log_time, offset))
-            size = len(data)
-            parts.append(pack(_MESSAGE_OPCODE, _MESSAGE_FIXED_BYTES + size, channel_id, sequence,
-                              log_time, publish_time))
-            parts.append(data)
-            offset += _MESSAGE_HEADER.size + size
-            counts[channel_id] += 1
-        buffer.write(b''.join(parts))
-        added = len(datas)
-        # The same bookkeeping as Writer.add_message + ChunkBuilder.add_message, once per batch.
-        if stats.message_count == 0 or log_time < stats.message_start_time:
-            stats.message_start_time = log_time
-        stats.message_end_time = max(log_time, stats.message_end_time)
-        stats.message_count += added
-        if builder.num_messages == 0 or log_time < builder.message_start_time:
-            builder.message_start_time = log_time
-        builder.message_end_time = max(log_time, builder.message_end_time)
-        builder.num_messages += added
-        # The chunk bound is checked once per batch: a chunk may pass chunk_size by one batch.
-        self._Writer__maybe_finalize_chunk()
+        pieces, index_bodies = chunk.build(base=buffer.tell())   # after schema/channel records
+        for piece in pieces:
+            buffer.write(piece)
+        indices, counts = builder.message_indices, stats.channel_message_counts
+        for channel_id, body in index_bodies.items():
+            indices[channel_id] = _PackedMessageIndex(channel_id, body)
+            counts[channel_id] += len(body) // 16
+        # The bookkeeping of Writer.add_message + ChunkBuilder.add_message, once per chunk.
+        if stats.message_count == 0 or chunk.start_ns < stats.message_start_time:
+            stats.message_start_time = chunk.start_ns
+        stats.message_end_time = max(chunk.end_ns, stats.message_end_time)
+        stats.message_count += chunk.count
+        builder.message_start_time = chunk.start_ns
+        builder.message_end_time = chunk.end_ns
+        builder.num_messages = chunk.count
+        self._Writer__finalize_chunk()

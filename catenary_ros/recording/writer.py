@@ -10,10 +10,12 @@ whichever comes first. After a SIGKILL or power loss, only messages of the chunk
 are lost (at most ~flush_interval_s of wall time, at most ~chunk_size_bytes of data); the
 rest can be rebuilt into a valid file by catenary_ros.recording.recover.
 
-Cost in the caller: write() serializes the message (so the caller may reuse it) and appends
-a tuple to a queue; write_many() queues the already-serialized messages of a whole step as one
-entry. A background thread feeds mcap's Writer (batch_writer.BatchWriter: one call per step),
-compresses and writes chunks.
+Cost in the caller: write() serializes the message if needed (so the caller may reuse it),
+write_many() takes the already-serialized messages of a whole simulation step; both pack the
+message records into the open chunk right away (open_chunk.py: ~0.5 us per message, on data
+still in the caller's cache). A background thread compresses and writes whole chunks
+(batch_writer.BatchWriter, on mcap's Writer) and closes a chunk that an idle caller left open
+past the flush interval.
 """
 import collections
 import dataclasses
@@ -27,14 +29,11 @@ from mcap.writer import LIBRARY_IDENTIFIER as _MCAP_LIBRARY
 
 from .batch_writer import BatchWriter
 from .msg_definitions import full_definition_text, type_hash, type_name_of
+from .open_chunk import OpenChunk
 from .qos import profiles_to_yaml
 
 PROFILE = 'ros2'
 LIBRARY = f'catenary_ros.recording; {_MCAP_LIBRARY}'
-# Queue entries (a message, or a step's messages) the writer thread handles before it lets other threads
-# run (time.sleep(0)). Each hand-over of the GIL costs the node's loop far more than writing one entry
-# (~1 us per message, ~5 us per step of 7), so hand-overs are rare, while 128 entries hold the GIL < 1 ms.
-_BATCH = 128
 _COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
                 'none': CompressionType.NONE}
 
@@ -52,7 +51,7 @@ class RecorderOptions:
     compression: str = 'zstd'             # 'zstd', 'lz4' or 'none'
     fsync: bool = True                    # fsync each chunk: the bound holds for power loss
     background: bool = True               # compress and write in a worker thread
-    max_pending_messages: int = 10_000    # write() waits when this many queue entries are pending
+    max_pending_chunks: int = 64          # write() waits when the worker is this many chunks behind
 
     def validate(self) -> None:
         if int(self.chunk_size_bytes) < 1:
@@ -66,8 +65,8 @@ class RecorderOptions:
         if self.compression not in _COMPRESSION:
             raise ValueError(f'compression must be one of {sorted(_COMPRESSION)}, '
                              f'got {self.compression!r}')
-        if int(self.max_pending_messages) < 1:
-            raise ValueError('max_pending_messages must be >= 1')
+        if int(self.max_pending_chunks) < 1:
+            raise ValueError('max_pending_chunks must be >= 1')
 
 
 def split_path(path: str, index: int) -> str:
@@ -122,7 +121,12 @@ class _Topic:
 
 
 class McapRecorder:
-    """One recording (one file, or several when split). See the module docstring."""
+    """One recording (one file, or several when split). See the module docstring.
+
+    Threads: the caller packs messages into the open chunk (open_chunk.py) under `_lock`;
+    a sealed chunk, like every other command (schemas, channels, metadata, flush), goes to
+    the writer thread through `_pending`, in order. Only the writer thread (or the caller,
+    in inline mode) touches the file and mcap's Writer."""
 
     def __init__(self, path, options: Optional[RecorderOptions] = None):
         self.options = options or RecorderOptions()
@@ -140,17 +144,17 @@ class McapRecorder:
         self._error: Optional[BaseException] = None
         self._closed = False
         self._closing_inside_call = False
-        self._busy = False                  # inline mode: a writer call is in progress
-        # Writer-side state (only touched by the worker thread, or inline under _busy).
-        self._file: Optional[_AppendFile] = None
-        self._writer: Optional[Writer] = None
-        self._bytes_finished_files = 0
-        self._chunk_opened_at: Optional[float] = None
-        self._synced_size = 0
-        self._file_first_log_ns: Optional[int] = None
+        self._busy: Optional[int] = None    # thread filling the open chunk (write(), write_many())
+        # Caller-side state (under _lock): the open chunk, sequence numbers, time split.
+        self._lock = threading.Lock()
+        self._open: Optional[OpenChunk] = None
         self._sequence: Dict[int, int] = {}
-        self._splitting = (self.options.split_size_bytes is not None
-                           or self.options.split_duration_s is not None)
+        self._split_first_log_ns: Optional[int] = None
+        # Writer-side state (only touched by the worker thread, or inline).
+        self._file: Optional[_AppendFile] = None
+        self._writer: Optional[BatchWriter] = None
+        self._bytes_finished_files = 0
+        self._synced_size = 0
         self._open_file(self._base_path)
         self._stop = threading.Event()
         self._worker = None
@@ -228,22 +232,15 @@ class McapRecorder:
         publish_time_ns = log_time_ns if publish_time_ns is None else int(publish_time_ns)
         if log_time_ns < 0 or publish_time_ns < 0:
             raise ValueError(f'{topic}: negative time ({log_time_ns}, {publish_time_ns})')
-        self.messages_written += 1
-        if self._worker is None:
-            self._submit(('message', info.channel_id, log_time_ns, publish_time_ns, data))
-            return
-        self._pending.append(('message', info.channel_id, log_time_ns, publish_time_ns, data))
-        if len(self._pending) > self.options.max_pending_messages:
-            self._wait_for_worker()
+        self._fill(log_time_ns, publish_time_ns, (info.channel_id,), (data,))
 
     def write_many(self, topics, datas, log_time_ns: int, publish_time_ns: Optional[int] = None) -> None:
         """Record messages that share one time (a simulation step's), in order: topics[i] gets the
         CDR bytes datas[i].
 
-        The cheap path for a loop that records every step: one queue entry and one writer call per
-        step, and the topics are resolved once per distinct `topics` tuple (pass the same tuple each
-        step). Bytes are checked in the writer thread: anything else stops the recording with an
-        error at the next call."""
+        The cheap path for a loop that records every step: the topics are resolved once per
+        distinct `topics` tuple (pass the same tuple each step), and the messages are packed into
+        the open chunk in one call."""
         if self._closed:
             self.messages_dropped += len(datas)
             return
@@ -254,20 +251,15 @@ class McapRecorder:
             channels = self._layout(topics)
         if len(datas) != len(channels):
             raise ValueError(f'write_many: {len(channels)} topics but {len(datas)} messages')
+        for data in datas:
+            if type(data) is not bytes:
+                raise TypeError(f'write_many takes CDR bytes, got {type(data).__name__}')
         log_time_ns = int(log_time_ns)
         publish_time_ns = log_time_ns if publish_time_ns is None else int(publish_time_ns)
         if log_time_ns < 0 or publish_time_ns < 0:
             raise ValueError(f'negative time ({log_time_ns}, {publish_time_ns})')
-        if not channels:
-            return
-        self.messages_written += len(channels)
-        command = ('messages', log_time_ns, publish_time_ns, channels, datas)
-        if self._worker is None:
-            self._submit(command)
-            return
-        self._pending.append(command)
-        if len(self._pending) > self.options.max_pending_messages:
-            self._wait_for_worker()
+        if channels:
+            self._fill(log_time_ns, publish_time_ns, channels, datas)
 
     def _layout(self, topics) -> tuple:
         channels = []
@@ -277,6 +269,8 @@ class McapRecorder:
                 raise KeyError(f'{topic}: not registered with the recorder')
             channels.append(info.channel_id)
         channels = tuple(channels)
+        if len(set(channels)) != len(channels):
+            raise ValueError('write_many: a topic may appear once per call')
         if type(topics) is tuple:
             self._layouts[topics] = channels
         return channels
@@ -285,6 +279,8 @@ class McapRecorder:
         """Close the open chunk now and hand everything to the OS (and disk, with fsync)."""
         if self._closed:
             return
+        with self._lock:
+            self._seal()
         done = threading.Event()
         self._submit(('flush', done))
         if self._worker is not None:
@@ -298,11 +294,13 @@ class McapRecorder:
         """Finish the file (summary, indexes, footer). Idempotent."""
         if self._closed:
             return
-        if self._busy:
-            # Called re-entrantly (signal handler during an inline write): finish afterwards.
+        if self._busy == threading.get_ident():
+            # Called re-entrantly (a signal handler during a write): finish after that write.
             self._closing_inside_call = True
             return
-        self._closed = True
+        with self._lock:
+            self._seal()
+            self._closed = True
         if self._worker is not None:
             self._stop.set()
             self._worker.join()
@@ -326,7 +324,53 @@ class McapRecorder:
         self.close()
         return False
 
-    # ------------------------------------------------------------------ caller side helpers
+    # ------------------------------------------------------------------ caller side
+    def _fill(self, log_time, publish_time, channels, datas) -> None:
+        """Add messages to the open chunk; seal it when full, old, or a time split is due."""
+        sizes = tuple(map(len, datas))
+        self._busy = threading.get_ident()
+        try:
+            with self._lock:
+                if self._closed:            # closed by another thread meanwhile
+                    self.messages_dropped += len(datas)
+                    return
+                if self.options.split_duration_s is not None:
+                    self._split_by_time(log_time)
+                chunk = self._open
+                if chunk is None:
+                    chunk = self._open = OpenChunk()
+                chunk.add_step(channels, sizes, self._sequence, log_time, publish_time, datas)
+                self.messages_written += len(channels)
+                if (chunk.size >= self.options.chunk_size_bytes
+                        or time.monotonic() - chunk.opened_at >= self.options.flush_interval_s):
+                    self._seal()
+        finally:
+            self._busy = None
+        if self._worker is None:
+            self._drain()
+        elif len(self._pending) > self.options.max_pending_chunks:
+            self._wait_for_worker()
+        if self._closing_inside_call:
+            self._closing_inside_call = False
+            self.close()
+        elif self._error is not None:
+            raise RecordingError(f'{self.path}: recording failed: {self._error}')
+
+    def _split_by_time(self, log_time) -> None:
+        first = self._split_first_log_ns
+        if first is None:
+            self._split_first_log_ns = log_time
+        elif log_time - first >= self.options.split_duration_s * 1e9:
+            self._seal()
+            self._pending.append(('rotate',))
+            self._split_first_log_ns = log_time
+
+    def _seal(self) -> None:
+        """(Under _lock.) Queue the open chunk for the writer."""
+        chunk, self._open = self._open, None
+        if chunk is not None and chunk.count:
+            self._pending.append(('chunk', chunk))
+
     def _check_open(self) -> None:
         if self._closed:
             raise RecordingError(f'{self.path}: recorder is closed')
@@ -338,20 +382,13 @@ class McapRecorder:
             return
         self._pending.append(command)
         if self._worker is None:
-            self._busy = True
-            try:
-                self._drain()
-            finally:
-                self._busy = False
-            if self._closing_inside_call:
-                self._closing_inside_call = False
-                self.close()
-            elif self._error is not None:
+            self._drain()
+            if self._error is not None:
                 raise RecordingError(f'{self.path}: recording failed: {self._error}')
 
     def _wait_for_worker(self) -> None:
         # Back-pressure without locks (safe if a signal handler calls close() meanwhile).
-        low = self.options.max_pending_messages // 2
+        low = self.options.max_pending_chunks // 2
         while len(self._pending) > low and self._worker.is_alive():
             time.sleep(0.001)
 
@@ -360,6 +397,12 @@ class McapRecorder:
         poll_s = min(0.02, self.options.flush_interval_s / 4)
         while True:
             stopping = self._stop.wait(poll_s)
+            chunk = self._open
+            if chunk is not None and time.monotonic() - chunk.opened_at >= self.options.flush_interval_s:
+                with self._lock:      # an idle or paused caller: the flush interval still holds
+                    chunk = self._open
+                    if chunk is not None and time.monotonic() - chunk.opened_at >= self.options.flush_interval_s:
+                        self._seal()
             self._drain()
             if self._error is not None:
                 return
@@ -368,37 +411,24 @@ class McapRecorder:
 
     def _drain(self) -> None:
         pending = self._pending
-        write_message = self._write_message
-        threaded = self._worker is not None
-        done = 0
         try:
             while pending and self._error is None:
                 command = pending.popleft()
                 kind = command[0]
-                if kind == 'message':
-                    write_message(command[1], command[2], command[3], command[4])
-                elif kind == 'messages':
-                    self._write_messages(command[1], command[2], command[3], command[4])
+                if kind == 'chunk':
+                    self._write_chunk(command[1])
+                elif kind == 'flush':
+                    self._writer.flush()
+                    self._sync()
+                    command[1].set()
+                elif kind == 'rotate':
+                    self._rotate()
                 else:
-                    self._apply(command)
-                done += 1
-                if threaded and done % _BATCH == 0:
-                    # Hand the GIL back to the caller's loop now and then: otherwise it may wait
-                    # up to Python's switch interval (5 ms) for a long drain to finish.
-                    time.sleep(0)
-            self._flush_if_due()
+                    self._preamble.append(command)
+                    self._apply_preamble(command)
         except Exception as exc:  # the caller learns about it at its next write()
             self._error = exc
             pending.clear()
-
-    def _apply(self, command) -> None:
-        kind = command[0]
-        if kind == 'flush':
-            self._end_chunk()
-            command[1].set()
-            return
-        self._preamble.append(command)
-        self._apply_preamble(command)
 
     def _apply_preamble(self, command) -> None:
         kind, writer = command[0], self._writer
@@ -406,13 +436,11 @@ class McapRecorder:
             _, schema_id, name, text = command
             got = writer.register_schema(name=name, encoding='ros2msg', data=text)
             assert got == schema_id, (got, schema_id)
-            self._note_chunk_content()
         elif kind == 'channel':
             _, channel_id, topic, schema_id, metadata = command
             got = writer.register_channel(topic=topic, message_encoding='cdr',
                                           schema_id=schema_id, metadata=metadata)
             assert got == channel_id, (got, channel_id)
-            self._note_chunk_content()
         elif kind == 'metadata':
             writer.add_metadata(command[1], command[2])
         elif kind == 'attachment':
@@ -420,60 +448,11 @@ class McapRecorder:
             writer.add_attachment(create_time=create_time, log_time=log_time, name=name,
                                   media_type=media_type, data=data)
 
-    def _write_message(self, channel_id, log_time, publish_time, data) -> None:
-        # The hot path of the writer thread (every message): keep it short.
-        if self._splitting and self._rotate_due(log_time):
+    def _write_chunk(self, chunk: OpenChunk) -> None:
+        opts = self.options
+        if opts.split_size_bytes is not None and self._file.size >= opts.split_size_bytes:
             self._rotate()
-        if self._file_first_log_ns is None:
-            self._file_first_log_ns = log_time
-        sequences = self._sequence
-        sequence = sequences.get(channel_id, 0)
-        sequences[channel_id] = sequence + 1
-        file = self._file
-        size_before = file.size
-        self._writer.add_message(channel_id, log_time, data, publish_time, sequence)
-        if file.size != size_before:   # mcap closed a full chunk (size bound)
-            self._chunk_opened_at = None
-            self._sync()
-        elif self._chunk_opened_at is None:
-            self._chunk_opened_at = time.monotonic()
-
-    def _write_messages(self, log_time, publish_time, channels, datas) -> None:
-        # write_many's entry: the same as _write_message for each message, with one writer call.
-        if self._splitting and self._rotate_due(log_time):
-            self._rotate()
-        if self._file_first_log_ns is None:
-            self._file_first_log_ns = log_time
-        for data in datas:
-            if type(data) is not bytes:
-                raise TypeError(f'write_many takes CDR bytes, got {type(data).__name__}')
-        sequences = self._sequence
-        numbers = []
-        for channel_id in channels:
-            sequence = sequences.get(channel_id, 0)
-            sequences[channel_id] = sequence + 1
-            numbers.append(sequence)
-        file = self._file
-        size_before = file.size
-        self._writer.add_messages(log_time, publish_time, channels, numbers, datas)
-        if file.size != size_before:
-            self._chunk_opened_at = None
-            self._sync()
-        elif self._chunk_opened_at is None:
-            self._chunk_opened_at = time.monotonic()
-
-    def _note_chunk_content(self) -> None:
-        if self._chunk_opened_at is None:
-            self._chunk_opened_at = time.monotonic()
-
-    def _flush_if_due(self) -> None:
-        opened = self._chunk_opened_at
-        if opened is not None and time.monotonic() - opened >= self.options.flush_interval_s:
-            self._end_chunk()
-
-    def _end_chunk(self) -> None:
-        self._writer.flush()          # finishes the open chunk (no-op if it has no message)
-        self._chunk_opened_at = None
+        self._writer.add_chunk(chunk)
         self._sync()
 
     def _sync(self, force: bool = False) -> None:
@@ -481,14 +460,6 @@ class McapRecorder:
             if self.options.fsync:
                 self._file.sync()
             self._synced_size = self._file.size
-
-    def _rotate_due(self, log_time: int) -> bool:
-        opts = self.options
-        if opts.split_size_bytes is not None and self._file.size >= opts.split_size_bytes:
-            return True
-        if opts.split_duration_s is not None and self._file_first_log_ns is not None:
-            return log_time - self._file_first_log_ns >= opts.split_duration_s * 1e9
-        return False
 
     def _rotate(self) -> None:
         self._writer.finish()
@@ -502,10 +473,8 @@ class McapRecorder:
         self._file = _AppendFile(path)
         self.paths.append(path)
         self._writer = BatchWriter(self._file, chunk_size=int(self.options.chunk_size_bytes),
-                              compression=_COMPRESSION[self.options.compression])
+                                   compression=_COMPRESSION[self.options.compression])
         self._writer.start(profile=PROFILE, library=LIBRARY)
-        self._file_first_log_ns = None
-        self._chunk_opened_at = None
         self._synced_size = 0
 
     def _close_file(self) -> None:
