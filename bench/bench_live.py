@@ -422,6 +422,30 @@ def throughput(seconds: float, pairs: int = 2, progress=None) -> dict:
             'us_per_step_with': 1e6 * len(runs['on']) / sum(runs['on'])}
 
 
+def recording_cost_live(seconds: float, pairs: int = 2, progress=None) -> dict:
+    """The live loop (1 kHz physics, real_time_factor 1, all fast topics) without and with recording,
+    alternated: achieved real-time factor and tick lateness of each (issue 4: recording costs the live
+    loop little). No probe and no jitter reference, so the two runs differ only in `record`."""
+    runs = {'off': [], 'on': []}
+    for i in range(pairs):
+        for mode in ('off', 'on'):
+            r = live_run(seconds, probe=False, record=mode == 'on', jitter_reference=False, rss_every_s=seconds)
+            sim = r['sim']
+            runs[mode].append({'rtf': sim['real_time_factor_achieved_overall'],
+                               'tick_p99_ms': sim['tick_lateness']['p99_ms'],
+                               'step_p99_ms': sim['step_lateness']['p99_ms'],
+                               'deadline_misses': sim['deadline_misses'],
+                               'late_ticks': sim['late_ticks'], 'rebases': sim['schedule_rebases']})
+            if progress:
+                progress(f'  live recording {mode} {i + 1}/{pairs}: rtf {runs[mode][-1]["rtf"]:.4f}, '
+                         f'tick p99 {runs[mode][-1]["tick_p99_ms"]:.2f} ms')
+    mean = lambda mode, key: sum(x[key] for x in runs[mode]) / len(runs[mode])  # noqa: E731
+    rtf_off, rtf_on = mean('off', 'rtf'), mean('on', 'rtf')
+    return {'seconds_per_run': seconds, 'runs': runs, 'rtf_without': rtf_off, 'rtf_with': rtf_on,
+            'rtf_cost_pct': 100.0 * (1.0 - rtf_on / rtf_off),
+            'tick_p99_ms_without': mean('off', 'tick_p99_ms'), 'tick_p99_ms_with': mean('on', 'tick_p99_ms')}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--seconds', type=float, default=20.0, help='live run length [wall s]')

@@ -1,7 +1,7 @@
 """All benchmarks of issue 5 (and issue 4's recording cost) with one command: a table and bench/results.json.
 
     export AMENT_PREFIX_PATH=/work/venv
-    /work/venv/bin/python bench/run.py            # full: ~45 min (a 5-min live run, a 30-min memory run)
+    /work/venv/bin/python bench/run.py            # full: ~50 min (a 5-min live run, 4 1-min live runs, a 30-min memory run)
     /work/venv/bin/python bench/run.py --quick    # ~1-2 min: shorter runs, no sweep
 
 Stages, in this order (each one alone on the machine; results.json is rewritten after each, so an interrupted
@@ -12,6 +12,8 @@ run keeps what it measured):
   live        sim at 1 kHz, real time, all fast topics every step, recording, continuous, with a command probe:
               achieved factor, tick/step lateness, deadline misses, command-to-effect latency, plus a bare
               1 kHz sleep loop beside it as the machine's own jitter reference (bench_live.py)
+  live_recording  the same live loop (no probe) without and with recording, alternated: achieved factor and
+              tick lateness of each (issue 4: recording costs the live loop little)
   sweep       peak RSS of a 64-point speed sweep (`catenary run --speed ...`, bench_memory.py); full only
   memory      RSS of sim from start-up to the end of a 30-min continuous run (quick: the live run's)
 Keys of issue 5 at the top level of the JSON (null where a stage was skipped); the stages' own dicts below.
@@ -32,8 +34,10 @@ sys.path.insert(0, str(BENCH))
 sys.path.insert(0, str(BENCH.parent))
 from node_runs import REPO_ROOT  # noqa: E402  (also makes DDS local for this process)
 
-FULL = dict(live_s=300.0, memory_s=1800.0, throughput_s=20.0, throughput_pairs=3, sweep_points=64)
-QUICK = dict(live_s=30.0, memory_s=0.0, throughput_s=4.0, throughput_pairs=2, sweep_points=0)
+FULL = dict(live_s=300.0, memory_s=1800.0, throughput_s=20.0, throughput_pairs=3, sweep_points=64,
+            live_recording_s=60.0, live_recording_pairs=2)
+QUICK = dict(live_s=30.0, memory_s=0.0, throughput_s=4.0, throughput_pairs=2, sweep_points=0,
+             live_recording_s=5.0, live_recording_pairs=1)
 
 
 def machine() -> dict:
@@ -102,6 +106,9 @@ def summary_keys(r: dict) -> dict:
         'cmd_latency_p50_ms': _get(live, 'command_latency', 'latency', 'p50_ms'),
         'cmd_latency_p99_ms': _get(live, 'command_latency', 'latency', 'p99_ms'),
         'recording_overhead_pct': _get(r.get('throughput'), 'recording_overhead_pct'),
+        'live_rtf_recording_off': _get(r.get('live_recording'), 'rtf_without'),
+        'live_rtf_recording_on': _get(r.get('live_recording'), 'rtf_with'),
+        'recording_live_rtf_cost_pct': _get(r.get('live_recording'), 'rtf_cost_pct'),
         'recording_bytes_per_sim_s': _get(live, 'recording_bytes_per_sim_s'),
         'rss_start_mb': _get(memory, 'rss_mb', 'start'),
         'rss_end_mb': _get(memory, 'rss_mb', 'end'),
@@ -139,7 +146,9 @@ def table(results: dict) -> str:
         ('machine 1 kHz sleep-loop lateness p99 [ms]', _fmt(k['machine_jitter_p99_ms'], '.2f'), '(reference)'),
         ('command-to-effect p50 / p99 [ms]', f'{_fmt(k["cmd_latency_p50_ms"], ".2f")} / '
                                              f'{_fmt(k["cmd_latency_p99_ms"], ".2f")}', 'p99 < 3'),
-        ('recording overhead (throughput) [%]', _fmt(k['recording_overhead_pct'], '.1f'), '< 10'),
+        ('live RTF without / with recording', f'{_fmt(k["live_rtf_recording_off"], ".4f")} / '
+                                              f'{_fmt(k["live_rtf_recording_on"], ".4f")}', '< 10 % slower'),
+        ('recording: max steps/s lower by [%]', _fmt(k['recording_overhead_pct'], '.1f'), '(headroom)'),
         ('recording [KiB per simulated s]', _fmt(None if k['recording_bytes_per_sim_s'] is None else
                                                  k['recording_bytes_per_sim_s'] / 1024, '.0f'), ''),
         ('sim RSS start / end [MB]', f'{_fmt(k["rss_start_mb"], ".1f")} / {_fmt(k["rss_end_mb"], ".1f")}', ''),
@@ -158,7 +167,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--quick', action='store_true', help='short version (about a minute or two)')
     parser.add_argument('--json', default=str(BENCH / 'results.json'))
-    parser.add_argument('--skip', nargs='*', default=[], choices=['core', 'throughput', 'live', 'sweep', 'memory'],
+    parser.add_argument('--skip', nargs='*', default=[], choices=['core', 'throughput', 'live', 'live_recording', 'sweep', 'memory'],
                         help='stages to leave out (their keys are null, unless --reuse has them)')
     parser.add_argument('--reuse', metavar='JSON',
                         help='a previous results file: skipped stages are taken from it (marked in "reused")')
@@ -216,6 +225,8 @@ def main(argv=None) -> int:
     stage('throughput', lambda: bench_live.throughput(plan['throughput_s'], plan['throughput_pairs'],
                                                       progress=_log))
     stage('live', lambda: bench_live.live_run(plan['live_s'], progress=_log))
+    stage('live_recording', lambda: bench_live.recording_cost_live(plan['live_recording_s'],
+                                                                   plan['live_recording_pairs'], progress=_log))
     if plan['sweep_points']:
         stage('sweep', lambda: bench_memory.sweep_peak_rss(plan['sweep_points']))
     if plan['memory_s']:
