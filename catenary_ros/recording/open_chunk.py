@@ -13,6 +13,7 @@ entries (log time, offset in the chunk) per channel.
 """
 from __future__ import annotations
 
+import struct
 import time
 from array import array
 from typing import Dict, Iterator, List, Optional, Sequence, Tuple
@@ -27,6 +28,10 @@ HEADER = np.dtype({'names': ['opcode', 'length', 'channel', 'sequence', 'log_tim
 HEADER_BYTES = HEADER.itemsize
 MESSAGE_FIXED_BYTES = 2 + 4 + 8 + 8      # the record's length counts these and the data
 _INDEX_ENTRY = np.dtype([('log_time', '<u8'), ('offset', '<u8')])
+_HEADER_STRUCT = struct.Struct('<BQHIQQ')   # HEADER, for a record or two
+_ENTRY_STRUCT = struct.Struct('<QQ')        # _INDEX_ENTRY
+#: runs of at most this many steps are packed record by record (a single write(), the wire profile)
+_FEW_STEPS = 4
 
 
 class _Run:
@@ -119,9 +124,12 @@ class OpenChunk:
         """The records (pieces, back to back) and each channel's message index entries (the
         body of its MessageIndex record), for a chunk whose records start at offset `base`."""
         pieces: List[bytes] = []
-        entries: Dict[int, List[np.ndarray]] = {}
+        entries: Dict[int, list] = {}     # channel -> index entries (arrays, or bytes of one)
         at = base
         for run in self.runs:
+            if run.steps <= _FEW_STEPS:     # numpy's per-call cost would dominate: pack each record
+                at = self._pack_few(run, at, pieces, entries)
+                continue
             records, offsets = run.records()
             log_times = np.frombuffer(run.log_times, dtype=np.uint64)
             for channel, offset in offsets:
@@ -131,7 +139,23 @@ class OpenChunk:
                 entries.setdefault(channel, []).append(pairs)
             pieces.append(records.tobytes())
             at += records.size
-        return pieces, {c: b''.join(p.tobytes() for p in parts) for c, parts in entries.items()}
+        return pieces, {c: b''.join(p if type(p) is bytes else p.tobytes() for p in parts)
+                        for c, parts in entries.items()}
+
+    @staticmethod
+    def _pack_few(run: _Run, at: int, pieces: List[bytes], entries: Dict[int, list]) -> int:
+        view = memoryview(run.data)
+        source = 0
+        for k in range(run.steps):
+            log_time, publish_time = run.log_times[k], run.publish_times[k]
+            for channel, size, first in zip(run.channels, run.sizes, run.first_sequences):
+                pieces.append(_HEADER_STRUCT.pack(int(Opcode.MESSAGE), MESSAGE_FIXED_BYTES + size, channel,
+                                                  (first + k) & 0xFFFFFFFF, log_time, publish_time))
+                pieces.append(view[source:source + size])
+                entries.setdefault(channel, []).append(_ENTRY_STRUCT.pack(log_time, at))
+                source += size
+                at += HEADER_BYTES + size
+        return at
 
     def messages(self) -> Iterator[Tuple[int, int, int, int, bytes]]:
         """(channel, sequence, log time, publish time, data) of every message, in order (the
