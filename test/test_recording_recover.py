@@ -217,3 +217,21 @@ def test_sigkill_loses_at_most_the_flush_interval(tmp_path):
     lost_s = (kill_ns - int(force.log_time_ns[-1])) * 1e-9
     # flush interval + the writer thread's poll period (20 ms) + scheduling slack on a busy box
     assert lost_s <= flush_s + 0.25, f'lost {lost_s:.3f} s of data, bound {flush_s} s'
+
+
+def test_a_chunk_left_open_by_an_idle_caller_reaches_the_disk_within_the_flush_interval(tmp_path, wait_until):
+    """The crash bound holds while the node is paused: nobody writes, the writer thread closes the chunk."""
+    from std_msgs.msg import Bool
+    path = tmp_path / 'idle.mcap'
+    rec = McapRecorder(str(path), RecorderOptions(flush_interval_s=0.2))
+    rec.register('/flag', Bool, None)
+    for k in range(5):
+        rec.write('/flag', Bool(data=bool(k % 2)), k)
+    opened = time.monotonic()
+    try:
+        # scan() reads what a SIGKILL now would leave: complete chunks only
+        wait_until(lambda: scan(path).messages == 5, timeout_s=5.0, what='the open chunk on disk')
+        assert time.monotonic() - opened < 0.2 + 1.0      # the interval, plus the thread's polls and VM stalls
+    finally:
+        rec.close()
+    assert [m[1] for m in _messages(path)] == [0, 1, 2, 3, 4]

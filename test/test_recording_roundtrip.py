@@ -214,3 +214,26 @@ def test_packed_chunks_are_the_bytes_mcaps_own_writer_writes(tmp_path):
     assert len(reference) > 10_000
     assert files[(False, True)] == reference
     assert files[(True, True)] == reference
+
+
+def test_write_many_refuses_bad_arguments(tmp_path):
+    from std_msgs.msg import Bool
+    from rclpy.serialization import serialize_message
+    rec = McapRecorder(str(tmp_path / 'many.mcap'), RecorderOptions(background=False))
+    rec.register('/a', Bool, None)
+    rec.register('/b', Bool, None)
+    data = serialize_message(Bool(data=True))
+    with pytest.raises(KeyError, match='/c'):
+        rec.write_many(('/a', '/c'), [data, data], 0)
+    with pytest.raises(ValueError, match='2 topics but 1'):
+        rec.write_many(('/a', '/b'), [data], 0)
+    with pytest.raises(ValueError, match='once per call'):
+        rec.write_many(('/a', '/a'), [data, data], 0)
+    with pytest.raises(TypeError, match='Bool'):
+        rec.write_many(('/a',), [Bool()], 0)
+    with pytest.raises(ValueError, match='negative'):
+        rec.write_many(('/a',), [data], -5)
+    rec.write_many(('/a', '/b'), [data, data], 7)
+    rec.close()
+    rec.write_many(('/a', '/b'), [data, data], 8)     # after close: dropped, counted
+    assert (rec.messages_written, rec.messages_dropped) == (2, 2)
