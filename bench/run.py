@@ -75,6 +75,19 @@ def _get(d, *keys):
     return d
 
 
+def rss_slope_mb_per_h(memory: dict | None, after_s: float = 120.0) -> float | None:
+    """Least-squares slope of the RSS samples after `after_s` (start-up and the first fill of queues and
+    buffers left out): a steady growth shows here even where the end-minus-warm difference hides it."""
+    samples = [(t, v) for t, v in (_get(memory, 'rss_mb', 'samples') or []) if t >= after_s]
+    if len(samples) < 3:
+        return None
+    n = len(samples)
+    mt = sum(t for t, _ in samples) / n
+    mv = sum(v for _, v in samples) / n
+    var = sum((t - mt) ** 2 for t, _ in samples)
+    return 3600.0 * sum((t - mt) * (v - mv) for t, v in samples) / var if var else None
+
+
 def summary_keys(r: dict) -> dict:
     """The top-level keys of issue 5 from the stages' results (None where not measured)."""
     core = r.get('core') or {}
@@ -114,6 +127,7 @@ def summary_keys(r: dict) -> dict:
         'rss_end_mb': _get(memory, 'rss_mb', 'end'),
         'rss_growth_mb': _get(memory, 'rss_mb', 'growth'),
         'rss_growth_after_warmup_mb': _get(memory, 'rss_mb', 'growth_after_warm'),
+        'rss_slope_mb_per_h': rss_slope_mb_per_h(memory),
         'memory_run_s': _get(memory, 'wall_s'),
         'sweep_peak_rss_mb': _get(r.get('sweep'), 'peak_rss_mb'),
     }
@@ -155,6 +169,7 @@ def table(results: dict) -> str:
         (f'sim RSS growth over {_fmt(k["memory_run_s"], ".0f")} s [MB]', _fmt(k['rss_growth_mb'], '.1f'),
          'no growth beyond noise'),
         ('  ... after warm-up [MB]', _fmt(k['rss_growth_after_warmup_mb'], '.1f'), ''),
+        ('  ... trend after 2 min [MB/h]', _fmt(k['rss_slope_mb_per_h'], '.1f'), ''),
         ('64-point sweep peak RSS [MB]', _fmt(k['sweep_peak_rss_mb'], '.0f'), ''),
     ]
     width = max(len(r[0]) for r in rows)

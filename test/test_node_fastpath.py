@@ -211,3 +211,34 @@ def test_patched_fast_topic_bytes_decode_to_the_plainly_built_messages(name, mas
         joints = deserialize_message(got[m.JOINT_STATES], type(plain[m.JOINT_STATES]))
         assert list(joints.position) == [float(v) for v in sample.positions_m]
         assert joints.effort[0] == sample.actuator_force_n and joints.name == list(masses)
+
+
+def test_record_split_parameters_give_complete_files(tmp_path):
+    pytest.importorskip('rclpy')
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.serialization import serialize_message
+    from catenary_ros.nodes import messages as m
+    from catenary_ros.nodes.recording_session import RecordingError, RunRecording
+    from catenary_ros.recording.loader import inspect_recording
+
+    class Cfg:
+        name = 'tiny'
+        source_path = None
+        source_text = 'name: tiny\n'
+
+        @staticmethod
+        def to_dict():
+            return {'name': 'tiny'}
+
+    channels = [('/contact/force', WrenchStamped, m.qos(100))]
+    rec = RunRecording(str(tmp_path), channels, _Logger())
+    rec.start(Cfg, 300.0, {'record_split_duration_s': 0.05})
+    data = serialize_message(WrenchStamped())
+    for k in range(200):                              # 0.2 s of simulated time at 1 ms
+        rec.write_many(('/contact/force',), [data], k * 1_000_000)
+    rec.close()
+    assert len(rec.files) >= 4
+    counts = [inspect_recording(path).message_count for path in rec.files]
+    assert sum(counts) == 200 and min(counts) > 0     # every file complete and readable, nothing lost
+    with pytest.raises(RecordingError, match='record_split_size_mb'):
+        RunRecording(str(tmp_path / 'b'), channels, _Logger()).start(Cfg, 300.0, {'record_split_size_mb': 1e-6})

@@ -144,6 +144,13 @@ SIM_PARAMETERS = spec_table([
     ParamSpec('record_dir', str, 'recordings',
               'Directory of the MCAP files (created if missing; relative to the working directory).',
               applies=ON_RESET),
+    ParamSpec('record_split_size_mb', float, 0.0,
+              'Continue a recording in a new file (<name>_1.mcap, ...) once the file passes this size; '
+              'each file is complete. 0 = one file per run.',
+              applies=ON_RESET, low=0.0, high=1.0e6, unit='MiB'),
+    ParamSpec('record_split_duration_s', float, 0.0,
+              'Continue a recording in a new file once it holds this much simulated time. 0 = one file per run.',
+              applies=ON_RESET, low=0.0, high=1.0e7, unit='s'),
     ParamSpec('stats_file', str, '',
               'At exit, write the run\'s loop figures (achieved real-time factor, tick and step lateness '
               'percentiles, deadline misses, recording, peak memory) to this JSON file; empty = off.'),

@@ -25,6 +25,14 @@ def file_name(config_name: str, speed_kmh: float, now: Optional[datetime] = None
     return f'{now.strftime("%Y%m%dT%H%M%S")}.{now.microsecond // 1000:03d}Z_{safe}_{speed_kmh:g}kmh.mcap'
 
 
+def recorder_options(parameters: Mapping[str, Any], options_type):
+    """RecorderOptions from the node's record_split_* parameters (0 or missing: no split)."""
+    size_mb = float(parameters.get('record_split_size_mb', 0.0) or 0.0)
+    duration_s = float(parameters.get('record_split_duration_s', 0.0) or 0.0)
+    return options_type(split_size_bytes=int(size_mb * 1024 * 1024) if size_mb > 0 else None,
+                        split_duration_s=duration_s if duration_s > 0 else None)
+
+
 class RunRecording:
     """The recorder of the current run plus the list of channels to register in every new file."""
 
@@ -51,12 +59,14 @@ class RunRecording:
         try:
             self.record_dir.mkdir(parents=True, exist_ok=True)
             path = self.record_dir / file_name(cfg.name, speed_kmh)
-            rec = McapRecorder(str(path), options=RecorderOptions())
+            rec = McapRecorder(str(path), options=recorder_options(parameters, RecorderOptions))
         except OSError as exc:
             raise RecordingError(f'record_dir {str(self.record_dir)!r}: cannot write a recording there: '
                                  f'{exc.strerror or exc}') from None
         except WriterError as exc:
             raise RecordingError(f'record_dir {str(self.record_dir)!r}: {exc}') from None
+        except ValueError as exc:    # a split option RecorderOptions refuses
+            raise RecordingError(f'record_split_size_mb / record_split_duration_s: {exc}') from None
         for topic, msg_type, qos in self.channels:
             rec.register(topic, msg_type, qos)
         # the recorder package's encoding (dotted keys, JSON values) so its loader decodes it back exactly
@@ -109,6 +119,7 @@ class RunRecording:
         except RuntimeError as exc:
             self.failure = str(exc)
             self.logger.error(f'recording {rec.path}: {exc}')
+        self.files += [p for p in rec.paths if p not in self.files]   # a split recording's further files
         return str(rec.path)
 
     def stats(self) -> dict:
