@@ -14,6 +14,7 @@ replays the records through add_message(): slower, never wrong.
 """
 from __future__ import annotations
 
+from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import MessageIndex
 from mcap.writer import Writer
@@ -37,6 +38,19 @@ class _PackedMessageIndex(MessageIndex):
         stream.finish_record()
 
 
+class _ChunkIndexRecords:
+    """The summary's ChunkIndex records, already serialized, back to back. mcap's Writer keeps a
+    ChunkIndex object (with a dict of message index offsets) per chunk until finish(): ~1 KB per
+    chunk, i.e. ~8 MB per hour of a 1 kHz recording; as bytes it is ~170 B. Its write() is all the
+    Writer's finish() asks of the objects in its chunk index list."""
+
+    def __init__(self):
+        self.data = bytearray()
+
+    def write(self, stream) -> None:
+        stream.write(self.data)
+
+
 class BatchWriter(Writer):
 
     def __init__(self, *args, **kwargs):
@@ -45,8 +59,24 @@ class BatchWriter(Writer):
         self.fast = (builder is not None
                      and hasattr(self, '_Writer__statistics')
                      and hasattr(self, '_Writer__finalize_chunk')
+                     and isinstance(getattr(self, '_Writer__chunk_indices', None), list)
                      and hasattr(getattr(builder, 'record_writer', None), '_buffer')
                      and hasattr(builder, 'message_indices'))
+        self._chunk_index_records = _ChunkIndexRecords()
+
+    def _compact_chunk_indices(self) -> None:
+        """Serialize the ChunkIndex objects added since the last call into _chunk_index_records
+        (in order: the summary is byte for byte the same)."""
+        indices = self._Writer__chunk_indices
+        records = self._chunk_index_records
+        fresh = [index for index in indices if index is not records]
+        if not fresh:
+            return
+        builder = RecordBuilder()
+        for index in fresh:
+            index.write(builder)
+        records.data += builder.end()
+        indices[:] = [records]
 
     def add_chunk(self, chunk: OpenChunk) -> None:
         """Write the chunk's messages as one MCAP chunk (with any schema and channel records
@@ -61,6 +91,7 @@ class BatchWriter(Writer):
         builder = self._Writer__chunk_builder
         if builder.num_messages:       # messages added through add_message(): their own chunk first
             self.flush()
+            self._compact_chunk_indices()
         stats = self._Writer__statistics
         buffer = builder.record_writer._buffer
         pieces, index_bodies = chunk.build(base=buffer.tell())   # after schema/channel records
@@ -79,3 +110,4 @@ class BatchWriter(Writer):
         builder.message_end_time = chunk.end_ns
         builder.num_messages = chunk.count
         self._Writer__finalize_chunk()
+        self._compact_chunk_indices()
