@@ -237,3 +237,43 @@ def test_write_many_refuses_bad_arguments(tmp_path):
     rec.close()
     rec.write_many(('/a', '/b'), [data, data], 8)     # after close: dropped, counted
     assert (rec.messages_written, rec.messages_dropped) == (2, 2)
+
+
+def test_memory_kept_per_closed_chunk_is_small(tmp_path):
+    """A recording keeps, until its summary is written, what each closed chunk leaves behind: the
+    chunk index (serialized, ~170 B), nothing of the messages. mcap's own ChunkIndex objects took
+    ~1 KB per chunk: ~8 MB per hour of a 1 kHz run."""
+    import gc
+    import tracemalloc
+    from rclpy.serialization import serialize_message
+    from recording_samples import make_message, qos
+    types = topic_types()
+    fast = tuple(t for t in types if t not in ('/catenary/wire_profile', '/diagnostics'))
+    datas = [serialize_message(make_message(t, 1, 1000)) for t in fast]
+    rec = McapRecorder(str(tmp_path / 'mem.mcap'), RecorderOptions(chunk_size_bytes=16 * 1024, fsync=False))
+    for topic, cls in types.items():
+        rec.register(topic, cls, qos(100))
+
+    def steps(k0, n):
+        for k in range(k0, k0 + n):
+            rec.write_many(fast, datas, k * 1_000_000)
+        rec.flush()
+
+    steps(0, 3000)
+    gc.collect()
+    tracemalloc.start()
+    try:
+        before = tracemalloc.take_snapshot()
+        steps(3000, 12000)
+        gc.collect()
+        after = tracemalloc.take_snapshot()
+    finally:
+        tracemalloc.stop()
+    rec.close()
+    retained = sum(stat.size_diff for stat in after.compare_to(before, 'filename'))
+    with open(tmp_path / 'mem.mcap', 'rb') as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary.statistics.message_count == 15000 * len(fast)
+    n_chunks = sum(1 for index in summary.chunk_indexes if index.message_start_time >= 3000 * 1_000_000)
+    assert n_chunks > 200
+    assert retained < 400 * n_chunks, (retained, n_chunks)
