@@ -58,6 +58,14 @@ SPEED_KMH = 300.0
 CONVERGED = {"element_length_m": 1.0, "time_step_s": 0.002}
 
 
+def cpu_per_call(fn, calls: int) -> float:
+    """CPU seconds per call of fn() over `calls` calls."""
+    t = time.process_time()
+    for _ in range(calls):
+        fn()
+    return (time.process_time() - t) / calls
+
+
 def step_cost(element_length_m: float, time_step_s: float, speed_kmh: float = SPEED_KMH,
               blocks: int = 7, steps_per_block: int = 300, fast: bool = True) -> dict:
     """Median CPU time per step (continuous mode, steady state) and per bare dpbtrs."""
@@ -70,14 +78,8 @@ def step_cost(element_length_m: float, time_step_s: float, speed_kmh: float = SP
     rhs = np.random.default_rng(0).standard_normal(sim.model.n_free) * 1e-3
     step_t, solve_t = [], []
     for _ in range(blocks):
-        t = time.process_time()
-        for _ in range(steps_per_block):
-            sim.step()
-        step_t.append((time.process_time() - t) / steps_per_block)
-        t = time.process_time()
-        for _ in range(steps_per_block):
-            dpbtrs(sim._factor, rhs)
-        solve_t.append((time.process_time() - t) / steps_per_block)
+        step_t.append(cpu_per_call(sim.step, steps_per_block))
+        solve_t.append(cpu_per_call(lambda: dpbtrs(sim._factor, rhs), steps_per_block))
     step_us, solve_us = 1e6 * float(np.median(step_t)), 1e6 * float(np.median(solve_t))
     ratio = float(np.median(np.array(step_t) / np.array(solve_t)))
     return {"element_length_m": element_length_m, "time_step_s": time_step_s, "unknowns": sim.model.n_free,
@@ -138,18 +140,9 @@ def reduced_step_cost(blocks: int = 7, steps_per_block: int = 300, speed_kmh: fl
     for _ in range(blocks):
         if reduced.position_m.max() > 8 * span - steps_per_block * reduced.dt * reduced.speed_mps:
             break
-        t = time.process_time()
-        for _ in range(steps_per_block):
-            reduced.step()
-        red_t.append((time.process_time() - t) / steps_per_block)
-        t = time.process_time()
-        for _ in range(steps_per_block):
-            direct.step()
-        dir_t.append((time.process_time() - t) / steps_per_block)
-        t = time.process_time()
-        for _ in range(steps_per_block):
-            dpbtrs(direct._factor, rhs)
-        solve_t.append((time.process_time() - t) / steps_per_block)
+        red_t.append(cpu_per_call(reduced.step, steps_per_block))
+        dir_t.append(cpu_per_call(direct.step, steps_per_block))
+        solve_t.append(cpu_per_call(lambda: dpbtrs(direct._factor, rhs), steps_per_block))
     red, dirs, sol = np.array(red_t), np.array(dir_t), np.array(solve_t)
     return {"reduced_step_us": 1e6 * float(np.median(red)), "direct_step_us": 1e6 * float(np.median(dirs)),
             "lapack_bound_us": 1e6 * float(np.median(sol)),

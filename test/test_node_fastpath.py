@@ -128,6 +128,17 @@ class _Logger:
         pass
 
 
+class _TinyCfg:
+    """The least of a model config RunRecording needs."""
+    name = 'tiny'
+    source_path = None
+    source_text = 'name: tiny\n'
+
+    @staticmethod
+    def to_dict():
+        return {'name': 'tiny'}
+
+
 def test_disk_full_stops_the_recording_once_and_is_reported(tmp_path, monkeypatch):
     pytest.importorskip('rclpy')
     from geometry_msgs.msg import WrenchStamped
@@ -136,18 +147,9 @@ def test_disk_full_stops_the_recording_once_and_is_reported(tmp_path, monkeypatc
     from catenary_ros.nodes.recording_session import RunRecording
     from catenary_ros.recording import writer
 
-    class Cfg:
-        name = 'tiny'
-        source_path = None
-        source_text = 'name: tiny\n'
-
-        @staticmethod
-        def to_dict():
-            return {'name': 'tiny'}
-
     logger = _Logger()
     rec = RunRecording(str(tmp_path), [('/contact/force', WrenchStamped, m.qos(100))], logger)
-    rec.start(Cfg, 300.0, {'record': True})
+    rec.start(_TinyCfg, 300.0, {'record': True})
     data = serialize_message(WrenchStamped())
     rec.write('/contact/force', data, 1)
     rec.recorder.flush()
@@ -221,18 +223,9 @@ def test_record_split_parameters_give_complete_files(tmp_path):
     from catenary_ros.nodes.recording_session import RecordingError, RunRecording
     from catenary_ros.recording.loader import inspect_recording
 
-    class Cfg:
-        name = 'tiny'
-        source_path = None
-        source_text = 'name: tiny\n'
-
-        @staticmethod
-        def to_dict():
-            return {'name': 'tiny'}
-
     channels = [('/contact/force', WrenchStamped, m.qos(100))]
     rec = RunRecording(str(tmp_path), channels, _Logger())
-    rec.start(Cfg, 300.0, {'record_split_duration_s': 0.05})
+    rec.start(_TinyCfg, 300.0, {'record_split_duration_s': 0.05})
     data = serialize_message(WrenchStamped())
     for k in range(200):                              # 0.2 s of simulated time at 1 ms
         rec.write_many(('/contact/force',), [data], k * 1_000_000)
@@ -241,4 +234,4 @@ def test_record_split_parameters_give_complete_files(tmp_path):
     counts = [inspect_recording(path).message_count for path in rec.files]
     assert sum(counts) == 200 and min(counts) > 0     # every file complete and readable, nothing lost
     with pytest.raises(RecordingError, match='record_split_size_mb'):
-        RunRecording(str(tmp_path / 'b'), channels, _Logger()).start(Cfg, 300.0, {'record_split_size_mb': 1e-6})
+        RunRecording(str(tmp_path / 'b'), channels, _Logger()).start(_TinyCfg, 300.0, {'record_split_size_mb': 1e-6})

@@ -70,11 +70,11 @@ from scipy.linalg import eigh
 from scipy.linalg.blas import daxpy
 
 from .banded import BandedSPD
-from .catenary import CT, CW, DOFS_PER_NODE, MW, CatenaryModel
+from .catenary import CT, CW, DOFS_PER_NODE, CatenaryModel
 from .config import KMH, ModelConfig
 from .integrator import Integrator
 from .pantograph import PantographSystem
-from .simulation import (PantographSample, Simulation, StepResult, WireProfile, _History)
+from .simulation import Simulation, StepResult, _History
 
 #: bump when the cached arrays change meaning
 MODAL_CACHE_VERSION = 1
@@ -496,16 +496,6 @@ class ModalSimulation(Simulation):
         return points
 
     # ------------------------------------------------------------------ stepping
-    def step(self, actuator_forces_n=0.0) -> StepResult:
-        """Advance one time step with the given actuator force(s) on the frame(s)."""
-        self._actuator = self._actuator_forces(actuator_forces_n)
-        x = self._advance()
-        self.step_index += 1
-        self.time_s = self.step_index * self.dt
-        result = self._result(x)
-        self.last_result = result
-        return result
-
     def _advance(self) -> list[float]:
         # 1. modal predictor h = e1 q + W + 2 G (W = e3 q[n-1] + G[n-1])
         h = self._h
@@ -752,29 +742,8 @@ class ModalSimulation(Simulation):
             value += float(slack.r_sup_d[support].dot(self._slack_force))
         return value
 
-    def _result(self, x: list[float]) -> StepResult:
-        span, n_spans = self.cfg.line.span_length_m, self.cfg.line.n_spans
-        n = self.panto.n
-        state, origin, time_s = self._panto_state, self._origin_m, self.time_s
-        samples = []
-        row = self._history.next_row()
-        forces, actuators = self._contact_force.tolist(), self._actuator.tolist()
-        for k, (name, (b, t)) in enumerate(zip(self.pantograph_names, self._mass_ranges)):
-            c = self._contacts[k]
-            uplift = self._wire[k]
-            support = int(min(max(round(x[k] / span), 0), n_spans))
-            s_uplift = self._support_uplift(k, support)
-            position = x[k] + origin
-            force = forces[k]
-            support_x = support * span + origin
-            samples.append(PantographSample(
-                name=name, position_m=position, contact_force_n=force, in_contact=force > 0.0,
-                on_line=c.on_line, uplift_m=uplift, wire_height_m=c.static_height + uplift,
-                positions_m=state[b:t].copy(), velocities_mps=state[n + b:n + t].copy(),
-                actuator_force_n=actuators[k], nearest_support_x_m=support_x, nearest_support_uplift_m=s_uplift))
-            row[k] = (time_s, position, force, uplift, force > 0.0, support_x, s_uplift)
-        self._history.count += 1
-        return StepResult(time_s, self.step_index, tuple(samples))
+    def _uplift(self, k: int, c) -> float:
+        return self._wire[k]     # the solve's own wire height at the contact (modes + residual)
 
     @property
     def u(self) -> np.ndarray:
@@ -807,28 +776,6 @@ class ModalSimulation(Simulation):
     @property
     def slack_droppers(self) -> np.ndarray:
         return np.array(self._slack_set_now.mask)
-
-    @property
-    def finished(self) -> bool:
-        last = self._travel_m - self._offset_max - self._origin_m
-        length = self.cfg.line.length_m
-        if self.end == "line":
-            return last >= length
-        from .simulation import FILTER_MARGIN_S
-        margin = FILTER_MARGIN_S * self.speed_mps
-        return last >= min(self.window_m[1] + margin, length)
-
-    def wire_profile(self) -> WireProfile:
-        m = self.model
-        s = m.static
-        base = self.cfg.line.contact_wire_height_m
-        mw, cw = m.node_displacements(self.u)
-        d = m.dropper_nodes
-        messenger = base + s.messenger_w + mw
-        contact = base + s.contact_w + cw
-        return WireProfile(x_m=m.x + self._origin_m, messenger_z_m=messenger, contact_z_m=contact,
-                           dropper_x_m=m.x[d] + self._origin_m, dropper_top_z_m=messenger[d],
-                           dropper_bottom_z_m=contact[d])
 
     def energy(self) -> float:
         raise RuntimeError("energy() is not available with the modal method")

@@ -600,7 +600,7 @@ class Simulation:
     def step(self, actuator_forces_n=0.0) -> StepResult:
         """Advance one time step with the given actuator force(s) on the frame(s)."""
         self._actuator = self._actuator_forces(actuator_forces_n)
-        x = self._advance_fast() if self.fast else self._advance_plain()
+        x = self._advance()
         self.step_index += 1
         self.time_s = self.step_index * self.dt
         result = self._result(x)
@@ -608,6 +608,11 @@ class Simulation:
             self._recycle_span_if_due()
         self.last_result = result
         return result
+
+    def _advance(self) -> list[float]:
+        """One step of the catenary, the pantographs and the constraints; the new mesh x of each
+        pantograph (modal.ModalSimulation has its own)."""
+        return self._advance_fast() if self.fast else self._advance_plain()
 
     def _actuator_forces(self, actuator_forces_n) -> np.ndarray:
         if isinstance(actuator_forces_n, (float, int)):
@@ -911,17 +916,16 @@ class Simulation:
     def _result(self, x: list[float]) -> StepResult:
         span, n_spans = self.cfg.line.span_length_m, self.cfg.line.n_spans
         n = self.panto.n
-        u, state, origin, time_s = self.u, self._panto_state, self._origin_m, self.time_s
+        state, origin, time_s = self._panto_state, self._origin_m, self.time_s
         samples = []
         history = self._history
         row = history.next_row()
         forces, actuators = self._contact_force.tolist(), self._actuator.tolist()
         for k, (name, (b, t)) in enumerate(zip(self.pantograph_names, self._mass_ranges)):
             c = self._contacts[k]
-            uplift = c.wire(u)
+            uplift = self._uplift(k, c)
             support = int(min(max(round(x[k] / span), 0), n_spans))
-            sdof = self._support_dofs[support]
-            s_uplift = u.item(sdof) if sdof >= 0 else 0.0
+            s_uplift = self._support_uplift(k, support)
             position = x[k] + origin
             force = forces[k]
             support_x = support * span + origin
@@ -933,6 +937,15 @@ class Simulation:
             row[k] = (time_s, position, force, uplift, force > 0.0, support_x, s_uplift)
         history.count += 1
         return StepResult(time_s, self.step_index, tuple(samples))
+
+    def _uplift(self, k: int, c: _Contact) -> float:
+        """Contact-wire uplift at pantograph k's contact point (0 off the line)."""
+        return c.wire(self.u)
+
+    def _support_uplift(self, k: int, support: int) -> float:
+        """Uplift of the contact wire at support `support` (0 at a fixed end)."""
+        sdof = self._support_dofs[support]
+        return self.u.item(sdof) if sdof >= 0 else 0.0
 
     def dropper_forces(self) -> np.ndarray:
         """Tension in every dropper now [N] (0 when slack; never negative when
