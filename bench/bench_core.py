@@ -25,7 +25,12 @@ to its LAPACK lower bound, and the batch real-time factor of a full pass.
    ``reduced_step_ratio`` are medians over those adjacent triples) and
    ``batch_rtf_reduced`` (a full pass at 300 km/h, construction included, the
    modal basis read from its on-disk cache; ``batch_rtf_reduced_stepping``
-   without the construction). A cold cache costs the eigen-solve once
+   without the construction). Beside it, ``dropper_product_us``: the bare
+   product of the modes with every dropper that each reduced step makes for
+   the slack test (nd x modes, one BLAS dgemv), the floor of a reduced step at
+   this mode count; ``rtf_bound_from_dropper_product`` = dt / that floor, the
+   real-time factor no implementation of this step could exceed even if
+   everything else in it were free. A cold cache costs the eigen-solve once
    (``reduced_basis_compute_s``); --quick skips the reduced stage when the
    basis is not cached yet.
 
@@ -136,16 +141,21 @@ def reduced_step_cost(blocks: int = 7, steps_per_block: int = 300, speed_kmh: fl
         while sim.position_m.max() < 2 * span:
             sim.step()
     rhs = np.random.default_rng(0).standard_normal(direct.model.n_free) * 1e-3
-    red_t, dir_t, solve_t = [], [], []
+    red_t, dir_t, solve_t, prod_t = [], [], [], []
     for _ in range(blocks):
         if reduced.position_m.max() > 8 * span - steps_per_block * reduced.dt * reduced.speed_mps:
             break
         red_t.append(cpu_per_call(reduced.step, steps_per_block))
         dir_t.append(cpu_per_call(direct.step, steps_per_block))
         solve_t.append(cpu_per_call(lambda: dpbtrs(direct._factor, rhs), steps_per_block))
-    red, dirs, sol = np.array(red_t), np.array(dir_t), np.array(solve_t)
+        # the reduced step's floor: its one product of the modes with every dropper (the slack test), bare
+        prod_t.append(cpu_per_call(lambda: reduced._D.dot(reduced._q), steps_per_block))
+    red, dirs, sol, prod = np.array(red_t), np.array(dir_t), np.array(solve_t), np.array(prod_t)
+    product_us = 1e6 * float(np.median(prod))
     return {"reduced_step_us": 1e6 * float(np.median(red)), "direct_step_us": 1e6 * float(np.median(dirs)),
             "lapack_bound_us": 1e6 * float(np.median(sol)),
+            "dropper_product_us": product_us, "dropper_product_shape": list(reduced._D.shape),
+            "rtf_bound_from_dropper_product": 1e6 * reduced.dt / product_us,
             "reduced_to_direct": float(np.median(red / dirs)), "reduced_step_ratio": float(np.median(red / sol)),
             "blocks": len(red), "n_modes": reduced.basis.n_modes, "cutoff_hz": reduced.cutoff_hz,
             "active_set_failures": reduced.active_set_failures}
@@ -229,7 +239,8 @@ def print_table(result: dict) -> None:
         r, b, d = result["reduced_step_cost"], result["batch_reduced"], result["batch_direct_beside_reduced"]
         print(f'reduced (modal, {b["n_modes"]} modes <= {b["cutoff_hz"]:g} Hz, 0.5 m, 1 ms): step {r["reduced_step_us"]:.1f} us '
               f'beside direct {r["direct_step_us"]:.1f} us (ratio {r["reduced_to_direct"]:.2f}) and dpbtrs '
-              f'{r["lapack_bound_us"]:.1f} us (ratio {r["reduced_step_ratio"]:.2f}); full pass: real-time factor '
+              f'{r["lapack_bound_us"]:.1f} us (ratio {r["reduced_step_ratio"]:.2f}); its dropper product alone '
+              f'{r["dropper_product_us"]:.1f} us (RTF bound {r["rtf_bound_from_dropper_product"]:.0f}); full pass: real-time factor '
               f'{b["batch_rtf"]:.1f} (setup {b["setup_cpu_s"]:.2f} s; stepping only {b["batch_rtf_stepping"]:.1f}) '
               f'beside direct {d["batch_rtf"]:.1f}')
     elif "reduced_basis" in result:

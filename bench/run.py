@@ -106,6 +106,8 @@ def summary_keys(r: dict) -> dict:
         'reduced_to_direct': core.get('reduced_to_direct'),
         'reduced_step_ratio': core.get('reduced_step_ratio'),
         'batch_rtf_reduced': core.get('batch_rtf_reduced'),
+        'reduced_dropper_product_us': _get(core, 'reduced_step_cost', 'dropper_product_us'),
+        'reduced_rtf_bound': _get(core, 'reduced_step_cost', 'rtf_bound_from_dropper_product'),
         'batch_rtf_reduced_stepping': core.get('batch_rtf_reduced_stepping'),
         'batch_converged_settings': None if _get(core, 'batch_converged') is None else
         f"element {_get(core, 'batch_converged', 'element_length_m')} m, dt {_get(core, 'batch_converged', 'time_step_s')} s",
@@ -152,6 +154,8 @@ def table(results: dict) -> str:
             ('reduced_step_us', '.1f'), ('reduced_to_direct', '.2f'), ('reduced_step_ratio', '.2f'))), ''),
         ('batch real-time factor, reduced (with setup / stepping)', ' / '.join(_fmt(k.get(x), '.2f') for x in (
             'batch_rtf_reduced', 'batch_rtf_reduced_stepping')), '>= 50 (reduced)'),
+        ('reduced: its dropper product alone [us] / RTF bound from it', ' / '.join(_fmt(k.get(x), f) for x, f in (
+            ('reduced_dropper_product_us', '.1f'), ('reduced_rtf_bound', '.0f'))), '(floor)'),
         ('live real-time factor', _fmt(k['live_rtf'], '.4f'), '1.00 +- 0.5 %'),
         ('live tick lateness p50 / p99 / max [ms]', ' / '.join(_fmt(k[x], '.2f') for x in (
             'live_p50_late_ms', 'live_p99_late_ms', 'live_max_late_ms')), 'p99 < 1'),

@@ -29,16 +29,16 @@ def two_pantographs(offset_m: float):
     return parse_model_config(data, "two_pantographs.yaml")
 
 
-def histories(cfg, steps: int, **kwargs) -> dict[bool, dict[str, np.ndarray]]:
+def histories(cfg, steps: int, controls=None, **kwargs) -> dict[bool, dict[str, np.ndarray]]:
     """Per-step contact force, uplift, panhead height, dropper forces and slack
-    set of both paths."""
+    set of both paths. controls(sim, i): the actuator force(s) of step i (it may also change the speed)."""
     out = {}
     for fast in (True, False):
         sim = Simulation(cfg, fast=fast, **kwargs)
         assert sim.fast is fast
         rows = {"force": [], "uplift": [], "head": [], "dropper": [], "slack": [], "in_contact": [], "on_line": []}
-        for _ in range(steps):
-            res = sim.step()
+        for i in range(steps):
+            res = sim.step(controls(sim, i)) if controls else sim.step()
             rows["on_line"].append([p.on_line for p in res.pantographs])
             rows["force"].append([p.contact_force_n for p in res.pantographs])
             rows["uplift"].append([p.uplift_m for p in res.pantographs])
@@ -124,3 +124,27 @@ def test_an_unsettled_active_set_still_gives_a_consistent_step(monkeypatch):
         assert np.all(sim._slack_force[~slack] == 0.0)
         assert np.count_nonzero(slack) == sim._slack_set.size
     assert sim.active_set_failures > 0
+
+
+def test_fast_path_equals_plain_path_as_the_command_and_the_speed_change():
+    """The fast path keeps the pantograph's known forces while the actuator command and the speed stay the
+    same; a new command (a number, an array, the same number again) and a new speed in the middle of a
+    constant command (the aerodynamic uplift changes) must act from the next step on, as on the plain path,
+    which rebuilds those forces every step."""
+    cfg = load_model_config(CONFIG / "seed_ktx.yaml").with_overrides(**COARSE)
+
+    def controls(sim, i):
+        if i == 230:
+            sim.set_speed(340.0)
+        return 0.0 if i < 150 else 60.0 if i < 300 else np.array([-40.0]) if i < 450 else 60.0
+
+    h = histories(cfg, 600, controls=controls, speed_kmh=300.0)
+    assert_same(h)
+    # the speed change alone moves the panhead (so a stale aerodynamic force could not pass unseen)
+    def speed_only(sim, i):
+        if i == 230:
+            sim.set_speed(340.0)
+        return 60.0
+    moved = histories(cfg, 300, controls=speed_only, speed_kmh=300.0)[True]["head"][:, 0]
+    steady = histories(cfg, 300, controls=lambda sim, i: 60.0, speed_kmh=300.0)[True]["head"][:, 0]
+    assert np.max(np.abs(moved[240:] - steady[240:])) > 1e-4

@@ -240,9 +240,9 @@ def test_write_many_refuses_bad_arguments(tmp_path):
 
 
 def test_memory_kept_per_closed_chunk_is_small(tmp_path):
-    """A recording keeps, until its summary is written, what each closed chunk leaves behind: the
-    chunk index (serialized, ~170 B), nothing of the messages. mcap's own ChunkIndex objects took
-    ~1 KB per chunk: ~8 MB per hour of a 1 kHz run."""
+    """A recording keeps nothing in memory per closed chunk, neither of its messages nor of its
+    chunk index (written to a temporary file until the summary needs it). mcap's own ChunkIndex
+    objects took ~1 KB per chunk, ~8 MB per hour of a 1 kHz run; kept serialized in memory, ~290 B."""
     import gc
     import tracemalloc
     from rclpy.serialization import serialize_message
@@ -276,4 +276,6 @@ def test_memory_kept_per_closed_chunk_is_small(tmp_path):
     assert summary.statistics.message_count == 15000 * len(fast)
     n_chunks = sum(1 for index in summary.chunk_indexes if index.message_start_time >= 3000 * 1_000_000)
     assert n_chunks > 200
-    assert retained < 400 * n_chunks, (retained, n_chunks)
+    # (a serialized chunk index is ~170 B; one chunk's buffers may still be referenced by the writer thread:
+    # the last one, allocated while tracing, where the last one before it was not traced)
+    assert retained < 16 * n_chunks + 16 * 1024, (retained, n_chunks)

@@ -139,8 +139,7 @@ class ConstraintSolver:
         """The active-set loop for one pantograph under the contact law (the
         common case), in scalars where the general loop has small matrices."""
         kk = self.kk
-        tension_free = kk * du_free
-        tension_free += t0
+        tension_free = None  # (only a slack set needs it: made on first use)
         coupling = np.zeros(len(kk))
         a, r = self.contact_diag[0], head
         if c.on_line:
@@ -151,6 +150,9 @@ class ConstraintSolver:
         for attempt in range(MAX_ACTIVE_SET_PASSES):
             p = 0.0
             if slack.size:
+                if tension_free is None:
+                    tension_free = kk * du_free
+                    tension_free += t0
                 s = slack.binv.dot(tension_free[slack.index])  # with P = 0
                 q = coupling[slack.index]
                 if in_contact:

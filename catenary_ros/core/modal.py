@@ -414,6 +414,8 @@ class ModalSimulation(Simulation):
         self._travel_m = self.cfg.simulation.start_position_m
         nm, nd = self.basis.n_modes, len(self._dropper_k)
         self._actuator = np.zeros(self.n_pantographs)
+        self._actuator_scalar = 0.0
+        self._known_forces_for = None
         self._slack_set_now = self._slack_set(np.zeros(nd, dtype=bool))
         self._slack_force = np.zeros(0)
         self._contacts = self._contact_points(self._mesh_positions().tolist())

@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy.linalg.blas import daxpy
@@ -106,8 +107,9 @@ def _csr_accumulate(a):
     return accumulate
 
 
-@dataclass(frozen=True)
-class PantographSample:
+class PantographSample(NamedTuple):
+    """One pantograph's state after a step. (A NamedTuple, not a frozen dataclass: built every step, and a
+    frozen dataclass's __init__ costs ~1 us more per object through object.__setattr__.)"""
     name: str
     position_m: float
     contact_force_n: float
@@ -122,8 +124,7 @@ class PantographSample:
     nearest_support_uplift_m: float
 
 
-@dataclass(frozen=True)
-class StepResult:
+class StepResult(NamedTuple):
     time_s: float
     step_index: int
     pantographs: tuple[PantographSample, ...]
@@ -470,6 +471,7 @@ class Simulation:
         self.speed_kmh = float(speed_kmh)
         self.speed_mps = self.speed_kmh * KMH
         self._constant_forces = self.panto.constant_forces(self.speed_kmh)
+        self._known_forces_for = None
         return warnings
 
     def reset(self) -> None:
@@ -485,6 +487,8 @@ class Simulation:
         self._elements.clear()
         n, nd = m.n_free, len(self._dropper_k)
         self._actuator = np.zeros(self.n_pantographs)
+        self._actuator_scalar = 0.0  # the scalar command _actuator holds (None: it came as an array)
+        self._known_forces_for = None  # the _actuator that _known_forces (constant + actuator forces) was made for
         self._slack = np.zeros(nd, dtype=bool)
         self._slack_force = np.zeros(nd)
         self.v, self.a = np.zeros(n), np.zeros(n)
@@ -504,6 +508,7 @@ class Simulation:
         if self.fast:
             self._Mu += self._background_share
         self._Mu_prev = self._Mu.copy()
+        self._Mu_spare = np.empty(n)
         self._slack_set = self._solver.slack_set(self._slack)
         self._du = self.u[self._md] - self.u[self._cd]
         self._dv = np.zeros(nd)
@@ -616,11 +621,15 @@ class Simulation:
 
     def _actuator_forces(self, actuator_forces_n) -> np.ndarray:
         if isinstance(actuator_forces_n, (float, int)):
+            if actuator_forces_n == self._actuator_scalar:  # the same command as the step before (NaN never is)
+                return self._actuator
             if not math.isfinite(actuator_forces_n):
                 raise ValueError("actuator forces must be finite")
             act = np.empty(len(self._offset_list))
             act.fill(actuator_forces_n)
+            self._actuator_scalar = actuator_forces_n
             return act
+        self._actuator_scalar = None
         act = np.array(np.broadcast_to(np.asarray(actuator_forces_n, dtype=float), (self.n_pantographs,)))
         if not np.all(np.isfinite(act)):
             raise ValueError("actuator forces must be finite")
@@ -691,9 +700,12 @@ class Simulation:
 
     def _pantograph_predictor_fast(self) -> tuple[np.ndarray, np.ndarray]:
         """_pantograph_predictor() as one product with [Phi B1 B0]."""
-        f_known = self._constant_forces.copy()
-        for (b, _), a in zip(self._mass_ranges, self._actuator.tolist()):
-            f_known[b] += a
+        if self._actuator is not self._known_forces_for:  # (the same array while the command stays the same)
+            known = self._constant_forces.copy()
+            for (b, _), a in zip(self._mass_ranges, self._actuator.tolist()):
+                known[b] += a
+            self._known_forces, self._known_forces_for = known, self._actuator
+        f_known = self._known_forces.copy()
         return self._panto_map.dot(np.concatenate((self._panto_state, f_known, self._panto_forces))), f_known
 
     def _advance_catenary_fast(self, u_new, contact, s, du_new, slack) -> None:
@@ -706,9 +718,10 @@ class Simulation:
         self._rhs_spare, self._y_prev, self._y = self._y_prev, self._y, self._rhs_spare
         self.u_prev, self.u = self.u, u_new
         self._loads_prev, self._loads = self._loads, self._fast_loads(contact, s, slack)
-        mu = self._background_share.copy()
+        mu = self._Mu_spare  # the oldest M u buffer, as for _y
+        np.copyto(mu, self._background_share)
         self._M_accumulate(u_new, mu)
-        self._Mu_prev, self._Mu = self._Mu, mu
+        self._Mu_spare, self._Mu_prev, self._Mu = self._Mu_prev, self._Mu, mu
         self._dv = self._newmark_c1 * (du_new - self._du) - self._dv
         self._du = du_new
 

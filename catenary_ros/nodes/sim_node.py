@@ -12,7 +12,6 @@ import gc
 import json
 import math
 import os
-import resource
 import sys
 import time
 from typing import Any, Optional
@@ -33,6 +32,7 @@ from catenary_ros.nodes import diagnostics as diag
 from catenary_ros.nodes import messages as m
 from catenary_ros.nodes.actuator import REJECTED, ActuatorInput
 from catenary_ros.nodes.fast_cdr import ClockCdr, SampleCdr
+from catenary_ros.nodes.heap import limit_heap_fragmentation, peak_rss_mb
 from catenary_ros.nodes.lockstep import LockstepGate
 from catenary_ros.nodes.loop_stats import LoopStats
 from catenary_ros.nodes.pacing import Pacer, RtfMeter
@@ -734,7 +734,7 @@ class SimNode(Node):
             'node_wall_s': now - self._node_started_wall_s, 'late_ticks': self._pacer.late_ticks,
             'schedule_rebases': self._pacer.rebases, 'lockstep': self._lockstep,
             'publish_every_steps': self._publish_every,
-            'max_rss_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+            'max_rss_mb': peak_rss_mb(),
         }
         figures.update(self._loop_stats.as_dict())
         figures['recording'] = self._recording.stats() if self._recording is not None else {'recording': 'off'}
@@ -757,6 +757,7 @@ class SimNode(Node):
 
 
 def main(args=None) -> int:
+    limit_heap_fragmentation()  # before rclpy's threads (heap.py: a recording node's RSS grew ~5 MB/h without)
     rclpy.init(args=args)
     try:
         node = SimNode()

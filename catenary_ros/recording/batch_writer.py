@@ -14,6 +14,9 @@ replays the records through add_message(): slower, never wrong.
 """
 from __future__ import annotations
 
+import os
+import tempfile
+
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import MessageIndex
@@ -39,21 +42,34 @@ class _PackedMessageIndex(MessageIndex):
 
 
 class _ChunkIndexRecords:
-    """The summary's ChunkIndex records, already serialized, back to back. mcap's Writer keeps a
+    """The summary's ChunkIndex records, already serialized, back to back, in an unlinked temporary
+    file: a recording keeps no memory per chunk, however long it runs. mcap's Writer keeps a
     ChunkIndex object (with a dict of message index offsets) per chunk until finish(): ~1 KB per
-    chunk, i.e. ~8 MB per hour of a 1 kHz recording; as bytes it is ~170 B. Its write() is all the
-    Writer's finish() asks of the objects in its chunk index list."""
+    chunk, i.e. ~8 MB per hour of a 1 kHz recording (kept serialized in memory, still ~2.3 MB per
+    hour). Its write() is all the Writer's finish() asks of the objects in its chunk
+    index list. The file is next to the recording (not in a /tmp that may be RAM); the system
+    removes it when it is closed, by close() or by the end of the process, whatever the end."""
 
-    def __init__(self):
-        self.data = bytearray()
+    def __init__(self, spill_dir: str | None = None):
+        self._file = tempfile.TemporaryFile(dir=spill_dir, prefix='.chunk-index-')
+
+    def append(self, data: bytes) -> None:
+        self._file.write(data)
 
     def write(self, stream) -> None:
-        stream.write(self.data)
+        self._file.flush()
+        self._file.seek(0)
+        while block := self._file.read(1 << 20):
+            stream.write(block)
+        self._file.seek(0, os.SEEK_END)
+
+    def close(self) -> None:
+        self._file.close()
 
 
 class BatchWriter(Writer):
 
-    def __init__(self, *args, **kwargs):
+    def __init__(self, *args, index_spill_dir: str | None = None, **kwargs):
         super().__init__(*args, **kwargs)
         builder = getattr(self, '_Writer__chunk_builder', None)
         self.fast = (builder is not None
@@ -62,7 +78,13 @@ class BatchWriter(Writer):
                      and isinstance(getattr(self, '_Writer__chunk_indices', None), list)
                      and hasattr(getattr(builder, 'record_writer', None), '_buffer')
                      and hasattr(builder, 'message_indices'))
-        self._chunk_index_records = _ChunkIndexRecords()
+        self._chunk_index_records = _ChunkIndexRecords(index_spill_dir)
+
+    def finish(self) -> None:
+        try:
+            super().finish()
+        finally:
+            self._chunk_index_records.close()
 
     def _compact_chunk_indices(self) -> None:
         """Serialize the ChunkIndex objects added since the last call into _chunk_index_records
@@ -75,7 +97,7 @@ class BatchWriter(Writer):
         builder = RecordBuilder()
         for index in fresh:
             index.write(builder)
-        records.data += builder.end()
+        records.append(builder.end())
         indices[:] = [records]
 
     def add_chunk(self, chunk: OpenChunk) -> None:

@@ -473,7 +473,8 @@ class McapRecorder:
         self._file = _AppendFile(path)
         self.paths.append(path)
         self._writer = BatchWriter(self._file, chunk_size=int(self.options.chunk_size_bytes),
-                                   compression=_COMPRESSION[self.options.compression])
+                                   compression=_COMPRESSION[self.options.compression],
+                                   index_spill_dir=os.path.dirname(os.path.abspath(path)))
         self._writer.start(profile=PROFILE, library=LIBRARY)
         self._synced_size = 0
 
