@@ -451,11 +451,18 @@ def main(argv=None) -> int:
     parser.add_argument('--seconds', type=float, default=20.0, help='live run length [wall s]')
     parser.add_argument('--tick-period', type=float, default=0.002)
     parser.add_argument('--no-record', action='store_true')
+    parser.add_argument('--memory', action='store_true',
+                        help="bench/run.py's memory stage: no command probe and no jitter reference beside the run; "
+                             "adds the RSS slope after 2 min (rss_slope_mb_per_h)")
     parser.add_argument('--throughput', type=float, default=0.0, help='seconds per throughput run (0: skip)')
     parser.add_argument('--json', default='')
     args = parser.parse_args(argv)
     log = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
-    result = {'live': live_run(args.seconds, args.tick_period, record=not args.no_record, progress=log)}
+    result = {'live': live_run(args.seconds, args.tick_period, record=not args.no_record, progress=log,
+                               probe=not args.memory, jitter_reference=not args.memory)}
+    if args.memory:
+        from run import rss_slope_mb_per_h
+        result['live']['rss_slope_mb_per_h'] = rss_slope_mb_per_h(result['live'])
     if args.throughput > 0:
         result['throughput'] = throughput(args.throughput, progress=log)
     text = json.dumps(result, indent=2)
