@@ -413,9 +413,7 @@ class ModalSimulation(Simulation):
         self._origin_m = 0.0
         self._travel_m = self.cfg.simulation.start_position_m
         nm, nd = self.basis.n_modes, len(self._dropper_k)
-        self._actuator = np.zeros(self.n_pantographs)
-        self._actuator_scalar = 0.0
-        self._known_forces_for = None
+        self._set_actuator(0.0)
         self._slack_set_now = self._slack_set(np.zeros(nd, dtype=bool))
         self._slack_force = np.zeros(0)
         self._contacts = self._contact_points(self._mesh_positions().tolist())

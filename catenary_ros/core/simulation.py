@@ -260,6 +260,8 @@ class Simulation:
     in the config the constructor returns a modal.ModalSimulation (the same
     interface, the reduced formulation).
     """
+    #: the number the current actuator command came as (None: none yet, or it came as an array)
+    _actuator_scalar: float | None = None
 
     def __new__(cls, cfg: ModelConfig | None = None, *args, **kwargs):
         # ``numerics: {method: modal}`` in the config: the reduced formulation
@@ -471,7 +473,7 @@ class Simulation:
         self.speed_kmh = float(speed_kmh)
         self.speed_mps = self.speed_kmh * KMH
         self._constant_forces = self.panto.constant_forces(self.speed_kmh)
-        self._known_forces_for = None
+        self._known_forces = None  # (the aerodynamic uplift changed)
         return warnings
 
     def reset(self) -> None:
@@ -486,9 +488,7 @@ class Simulation:
         self._travel_m = self.cfg.simulation.start_position_m + (float(self._offsets.max()) if self.continuous else 0.0)
         self._elements.clear()
         n, nd = m.n_free, len(self._dropper_k)
-        self._actuator = np.zeros(self.n_pantographs)
-        self._actuator_scalar = 0.0  # the scalar command _actuator holds (None: it came as an array)
-        self._known_forces_for = None  # the _actuator that _known_forces (constant + actuator forces) was made for
+        self._set_actuator(0.0)
         self._slack = np.zeros(nd, dtype=bool)
         self._slack_force = np.zeros(nd)
         self.v, self.a = np.zeros(n), np.zeros(n)
@@ -604,7 +604,7 @@ class Simulation:
     # ------------------------------------------------------------------ stepping
     def step(self, actuator_forces_n=0.0) -> StepResult:
         """Advance one time step with the given actuator force(s) on the frame(s)."""
-        self._actuator = self._actuator_forces(actuator_forces_n)
+        self._set_actuator(actuator_forces_n)
         x = self._advance()
         self.step_index += 1
         self.time_s = self.step_index * self.dt
@@ -619,21 +619,22 @@ class Simulation:
         pantograph (modal.ModalSimulation has its own)."""
         return self._advance_fast() if self.fast else self._advance_plain()
 
-    def _actuator_forces(self, actuator_forces_n) -> np.ndarray:
+    def _set_actuator(self, actuator_forces_n) -> None:
+        """The step's actuator force on every pantograph (validated; the old one is kept on error). The same
+        number as the step before keeps _actuator and the fast path's _known_forces as they are; anything
+        else replaces _actuator and clears _known_forces (made again by _pantograph_predictor_fast)."""
         if isinstance(actuator_forces_n, (float, int)):
-            if actuator_forces_n == self._actuator_scalar:  # the same command as the step before (NaN never is)
-                return self._actuator
+            if actuator_forces_n == self._actuator_scalar:  # (NaN never equals it)
+                return
             if not math.isfinite(actuator_forces_n):
                 raise ValueError("actuator forces must be finite")
-            act = np.empty(len(self._offset_list))
-            act.fill(actuator_forces_n)
-            self._actuator_scalar = actuator_forces_n
-            return act
-        self._actuator_scalar = None
-        act = np.array(np.broadcast_to(np.asarray(actuator_forces_n, dtype=float), (self.n_pantographs,)))
-        if not np.all(np.isfinite(act)):
-            raise ValueError("actuator forces must be finite")
-        return act
+            act, scalar = np.full(len(self._offset_list), float(actuator_forces_n)), actuator_forces_n
+        else:
+            act = np.array(np.broadcast_to(np.asarray(actuator_forces_n, dtype=float), (self.n_pantographs,)))
+            if not np.all(np.isfinite(act)):
+                raise ValueError("actuator forces must be finite")
+            scalar = None
+        self._actuator, self._actuator_scalar, self._known_forces = act, scalar, None
 
     def _pantograph_predictor(self) -> tuple[np.ndarray, np.ndarray]:
         """The pantographs' state at t[n+1] without the new contact forces, and
@@ -700,11 +701,11 @@ class Simulation:
 
     def _pantograph_predictor_fast(self) -> tuple[np.ndarray, np.ndarray]:
         """_pantograph_predictor() as one product with [Phi B1 B0]."""
-        if self._actuator is not self._known_forces_for:  # (the same array while the command stays the same)
+        if self._known_forces is None:  # (cleared by a new actuator command or speed)
             known = self._constant_forces.copy()
             for (b, _), a in zip(self._mass_ranges, self._actuator.tolist()):
                 known[b] += a
-            self._known_forces, self._known_forces_for = known, self._actuator
+            self._known_forces = known
         f_known = self._known_forces.copy()
         return self._panto_map.dot(np.concatenate((self._panto_state, f_known, self._panto_forces))), f_known
 
