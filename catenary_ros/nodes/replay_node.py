@@ -19,6 +19,8 @@ import time
 from typing import Dict, List, Optional
 
 _NS = 1_000_000_000
+#: at the end of playback, how long to wait for reliable subscribers to acknowledge the last messages
+ACK_TIMEOUT_S = 5.0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -140,6 +142,15 @@ class Player:
             self.published += 1
         return not self.stop.is_set()
 
+    def wait_for_acknowledgements(self, timeout_s: float) -> bool:
+        """Until every reliable subscriber has acknowledged every message (best-effort topics: at once).
+        Destroying the node right after the last publish loses the samples still in flight to a
+        subscriber that was descheduled for a moment."""
+        from rclpy.duration import Duration
+        deadline = time.monotonic() + timeout_s
+        pubs = list(self.publishers.values()) + ([self.clock_pub] if self.clock_pub else [])
+        return all(p.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic()))) for p in pubs)
+
     def _wait_until(self, wall_target: float) -> bool:
         delay = wall_target - time.monotonic()
         if delay > 0:
@@ -193,6 +204,8 @@ def main(argv: Optional[List[str]] = None) -> int:
                  + (', looping' if args.loop else ''))
         while player.play_once() and args.loop:
             pass
+        if not player.stop.is_set() and not player.wait_for_acknowledgements(ACK_TIMEOUT_S):
+            log.warning(f'not every subscriber acknowledged every message within {ACK_TIMEOUT_S:g} s')
         log.info(f'replay done: {player.published} messages published')
     except RecordingFileError as exc:
         print(f'replay: error: {exc}', file=sys.stderr)
