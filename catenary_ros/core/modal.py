@@ -74,7 +74,7 @@ from .catenary import CT, CW, DOFS_PER_NODE, CatenaryModel
 from .config import KMH, ModelConfig
 from .integrator import Integrator
 from .pantograph import PantographSystem
-from .simulation import Simulation, StepResult, _History
+from .simulation import Simulation, StepResult
 
 #: bump when the cached arrays change meaning
 MODAL_CACHE_VERSION = 1
@@ -466,7 +466,7 @@ class ModalSimulation(Simulation):
         self._dv = np.zeros(nd)
         self._wire = [self._wire_at(k, self._contacts[k], contact[k], np.zeros(0), self._slack_set_now)
                       for k in range(n_p)]
-        self._history = _History(self.n_pantographs, self._history_capacity, ring=False)
+        self._new_history(ring=False)
         self.last_result: StepResult | None = None
         self.active_set_failures = 0
 

@@ -59,7 +59,7 @@ from .catenary import CT, CW, DOFS_PER_NODE, MW, CatenaryModel
 from .config import KMH, ModelConfig
 from .integrator import Integrator
 from .pantograph import PantographSystem
-from .statistics import ContactStatistics, contact_statistics
+from .statistics import ContactStatistics, RunningContactStatistics, contact_statistics
 
 #: relative size below which a local response is taken as zero
 LOCAL_RESPONSE_TOLERANCE = 1e-15
@@ -74,6 +74,8 @@ ELEMENT_BATCH = 16
 BACKGROUND_DEFLECTION_M = 1e-20
 #: a 'window' run goes on this long past the analysed spans (20 Hz filter edge)
 FILTER_MARGIN_S = 0.25
+#: steps between two feeds of the running statistics from the history (well inside the ring)
+RUNNING_STATISTICS_FEED_STEPS = 1000
 
 
 def _csr_accumulate(a):
@@ -513,9 +515,27 @@ class Simulation:
         self._du = self.u[self._md] - self.u[self._cd]
         self._dv = np.zeros(nd)
         self._da = np.zeros(nd)
-        self._history = _History(self.n_pantographs, self._history_capacity, ring=self.continuous)
+        self._new_history(ring=self.continuous)
         self.last_result: StepResult | None = None
         self.active_set_failures = 0
+
+    def _new_history(self, ring: bool) -> None:
+        """An empty history, and the running statistics fed from it (running_statistics())."""
+        self._history = h = _History(self.n_pantographs, self._history_capacity, ring=ring)
+        window = (self.window_m[0], math.inf) if self.continuous else self.window_m
+        self._running = [RunningContactStatistics(1.0 / self.dt, window, self.cfg.analysis.filter_cutoff_hz)
+                         for _ in range(self.n_pantographs)]
+        self._running_fed = 0
+        self._running_feed_every = max(1, min(RUNNING_STATISTICS_FEED_STEPS, h.capacity // 2))
+
+    def _feed_running_statistics(self) -> None:
+        h = self._history
+        rows = np.arange(self._running_fed, h.count) % h.capacity
+        self._running_fed = h.count
+        block = h.data[rows]
+        for k, running in enumerate(self._running):
+            b = block[:, k]
+            running.add(b[:, 1], b[:, 2], b[:, 3], b[:, 5], b[:, 6])   # x, force, uplift, support x, uplift
 
     def _mesh_positions(self) -> np.ndarray:
         return self._travel_m - self._offsets - self._origin_m
@@ -609,6 +629,8 @@ class Simulation:
         self.step_index += 1
         self.time_s = self.step_index * self.dt
         result = self._result(x)
+        if self._history.count - self._running_fed >= self._running_feed_every:
+            self._feed_running_statistics()
         if self.continuous:
             self._recycle_span_if_due()
         self.last_result = result
@@ -1007,10 +1029,12 @@ class Simulation:
         return self._history.arrays(pantograph)
 
     def statistics(self) -> tuple[ContactStatistics | None, ...]:
-        """EN 50318 statistics per pantograph over the analysed window (in
-        continuous mode: everything from the window's start on)."""
+        """EN 50318 statistics per pantograph over the analysed window (in continuous mode: everything from
+        the window's start on, which is running_statistics(): the history there is a ring of recent steps)."""
+        if self.continuous:
+            return self.running_statistics()
         out = []
-        window = (self.window_m[0], math.inf) if self.continuous else self.window_m
+        window = self.window_m
         for k in range(self.n_pantographs):
             h = self.history(k)
             try:
@@ -1020,6 +1044,14 @@ class Simulation:
             except ValueError:
                 out.append(None)
         return tuple(out)
+
+    def running_statistics(self) -> tuple[ContactStatistics | None, ...]:
+        """statistics() to round-off, at a cost that does not grow with the run (statistics.py,
+        RunningContactStatistics): for reports while the simulation runs. Covers every step since reset(),
+        also beyond a continuous run's history ring."""
+        if self._history.count > self._running_fed:
+            self._feed_running_statistics()
+        return tuple(running.result() for running in self._running)
 
     def energy(self) -> float:
         """Kinetic + elastic energy of the catenary's dynamic displacement

@@ -692,7 +692,7 @@ class SimNode(Node):
         statuses = [diag.loop_status(self.get_name(), loop, overloaded=overloaded,
                                      lockstep_timeouts_recent=timeouts_recent,
                                      recording_failed=rec_stats.get('recording') == 'failed')]
-        stats = self._final_stats if self._final_stats is not None else self.sim.statistics()
+        stats = self._final_stats if self._final_stats is not None else self.sim.running_statistics()
         res = self._last_res
         for i, name in enumerate(self.sim.pantograph_names):
             act = self._actuators[i]
