@@ -235,3 +235,43 @@ def test_record_split_parameters_give_complete_files(tmp_path):
     assert sum(counts) == 200 and min(counts) > 0     # every file complete and readable, nothing lost
     with pytest.raises(RecordingError, match='record_split_size_mb'):
         RunRecording(str(tmp_path / 'b'), channels, _Logger()).start(_TinyCfg, 300.0, {'record_split_size_mb': 1e-6})
+
+
+# ---------------------------------------------------------------------------------------------- command latency
+def test_a_command_runs_the_steps_already_due_instead_of_waiting_for_the_tick(monkeypatch):
+    """A command that arrives between two ticks runs the steps due by then at once, with it (up to one tick
+    period less command-to-effect latency); a command when nothing is due runs nothing. In-process node with a
+    hand-driven clock: the 0.1 s tick never fires here."""
+    pytest.importorskip('rclpy')
+    import time
+
+    import rclpy
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.parameter import Parameter
+
+    from catenary_ros.nodes import sim_node
+
+    monkeypatch.setattr(sim_node, 'TICK_BUDGET_S', 60.0)   # (the budget is against the real clock)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = sim_node.SimNode(context=context, parameter_overrides=[
+            Parameter('run_mode', value='continuous'), Parameter('real_time_factor', value=1.0),
+            Parameter('tick_period_s', value=0.1), Parameter('record', value=False)])
+        now = [time.monotonic()]
+        node._now_s = lambda: now[0]
+        node._on_tick()                                     # the first tick anchors the schedule
+        assert node.sim.step_index == 0
+        command = WrenchStamped()
+        command.wrench.force.z = 40.0
+        now[0] += 0.0005                                    # nothing due yet
+        node._on_command(0, command)
+        assert node.sim.step_index == 0
+        now[0] += 0.0101                                    # 10 steps due, the next tick ~90 ms away
+        command.wrench.force.z = 45.0
+        node._on_command(0, command)
+        assert node.sim.step_index == 10
+        assert node.sim.last_result.pantographs[0].actuator_force_n == 45.0
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)

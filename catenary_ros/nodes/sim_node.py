@@ -527,6 +527,10 @@ class SimNode(Node):
                     self._advance(self._now_s())
         else:
             status = act.receive(msg.wrench.force.z, sim_s)
+            if not self._stepping and self._pacer.rtf > 0.0 and not self._anchor_at_first_tick:
+                # A step already due runs now, with this command, instead of at the next tick: up to one tick
+                # period less command-to-effect latency (only due steps run: the schedule does not move).
+                self._advance(self._now_s())
         if status == REJECTED:
             self._warn(f'reject{i}', f'{self.sim.pantograph_names[i]}: non-finite actuator command rejected '
                        f'({act.counters.rejected_nonfinite} so far); holding the previous one')
