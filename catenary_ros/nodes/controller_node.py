@@ -25,6 +25,7 @@ from sensor_msgs.msg import JointState
 
 from catenary_ros.nodes import messages as m
 from catenary_ros.nodes.control import ContactForceController, ControllerGains
+from catenary_ros.nodes.signals import stop_on_sigint_without_keyboard_interrupt
 from catenary_ros.nodes.pairing import StateAssembler
 from catenary_ros.nodes.parameters import ParamSpec, ParameterError, spec_table, check_values, declare
 
@@ -153,6 +154,7 @@ class ControllerNode(Node):
 
 
 def main(args=None) -> int:
+    stop_on_sigint_without_keyboard_interrupt()   # before rclpy.init (signals.py)
     rclpy.init(args=args)
     try:
         node = ControllerNode()

@@ -39,6 +39,7 @@ from catenary_ros.nodes.pacing import Pacer, RtfMeter
 from catenary_ros.nodes.parameters import (LIVE, SIM_PARAMETERS, ParameterError, check_values, declare,
                                            default_model_config_path, publish_every_steps)
 from catenary_ros.nodes.recording_session import RecordingError, RunRecording
+from catenary_ros.nodes.signals import stop_on_sigint_without_keyboard_interrupt
 from catenary_ros.nodes.wire_profile_cdr import WireProfileSerializer
 
 NODE_NAME = 'sim'
@@ -762,6 +763,7 @@ class SimNode(Node):
 
 def main(args=None) -> int:
     limit_heap_fragmentation()  # before rclpy's threads (heap.py: a recording node's RSS grew ~5 MB/h without)
+    stop_on_sigint_without_keyboard_interrupt()   # before rclpy.init (signals.py)
     rclpy.init(args=args)
     try:
         node = SimNode()
