@@ -22,7 +22,6 @@ from scipy.signal import butter, sosfiltfilt
 
 #: relative size of a filter transient taken as gone (RunningContactStatistics.margin)
 TRANSIENT_TOLERANCE = 1e-16
-_EMPTY = np.zeros(0)
 
 
 @dataclass(frozen=True)
@@ -69,32 +68,21 @@ def contact_statistics(time_s, position_m, force_n, uplift_m, window_m, *, suppo
     dt = float(np.median(np.diff(t)))
     if dt <= 0:
         raise ValueError("time must increase")
-    filtered = lowpass(f, 1.0 / dt, cutoff_hz)
     x0, x1 = window_m
-    inside = (x >= x0) & (x <= x1)
-    if inside.sum() < 16:
+    if np.count_nonzero((x >= x0) & (x <= x1)) < 16:
         raise ValueError(f"too few samples inside the analysed window {x0:g}-{x1:g} m")
-    fw = filtered[inside]
-    fm, sigma = float(fw.mean()), float(fw.std())
-    max_support = float("nan")
-    if support_x_m is not None and support_uplift_m is not None:
-        sx = np.asarray(support_x_m, dtype=float)
-        su = np.asarray(support_uplift_m, dtype=float)
-        at_window_supports = (sx >= x0 - 1e-9) & (sx <= x1 + 1e-9)
-        if at_window_supports.any():
-            max_support = float(su[at_window_supports].max())
-    return ContactStatistics(
-        fm_n=fm, sigma_n=sigma, stat_max_n=fm + 3.0 * sigma, stat_min_n=fm - 3.0 * sigma,
-        max_n=float(fw.max()), min_n=float(fw.min()), max_support_uplift_m=max_support,
-        contact_loss_pct=float(100.0 * np.mean(f[inside] <= 0.0)),
-        uplift_mean_m=float(up[inside].mean()), uplift_sigma_m=float(up[inside].std()),
-        n_samples=int(inside.sum()),
-    )
+    if support_x_m is None or support_uplift_m is None:
+        sx = su = np.full(len(t), np.nan)    # (no support inside any window: max support uplift NaN)
+    else:
+        sx, su = np.asarray(support_x_m, dtype=float), np.asarray(support_uplift_m, dtype=float)
+    record = _Aggregates()
+    record.add(np.column_stack((x, f, up, sx, su)), lowpass(f, 1.0 / dt, cutoff_hz), window_m)
+    return record.statistics()
 
 
 class _Moments:
     """Count, mean and sum of squared deviations, merged block by block (Chan et al.'s pairwise update:
-    no cancellation, unlike a running sum of squares)."""
+    no cancellation, unlike a running sum of squares). One block gives numpy's mean() and std()."""
 
     __slots__ = ("n", "mean", "m2")
 
@@ -107,16 +95,18 @@ class _Moments:
             return
         mb = float(values.mean())
         m2b = float(np.square(values - mb).sum())
+        if self.n == 0:
+            self.n, self.mean, self.m2 = nb, mb, m2b
+            return
         n = self.n + nb
         delta = mb - self.mean
         self.mean += delta * nb / n
         self.m2 += m2b + delta * delta * self.n * nb / n
         self.n = n
 
-    def merged(self, values: np.ndarray) -> "_Moments":
+    def copy(self) -> "_Moments":
         out = _Moments()
         out.n, out.mean, out.m2 = self.n, self.mean, self.m2
-        out.add(values)
         return out
 
     @property
@@ -125,8 +115,10 @@ class _Moments:
 
 
 class _Aggregates:
-    """What the statistics need of the samples folded in so far: the moments and extremes of the filtered force
-    in the window, the moments of the uplift there, the contact losses, the largest support uplift."""
+    """The statistics' definitions (module docstring), as aggregates that blocks of samples add to: the moments
+    and extremes of the filtered force in the window, the moments of the uplift there, the contact losses, the
+    largest support uplift. contact_statistics adds the whole record at once; RunningContactStatistics block by
+    block."""
 
     def __init__(self):
         self.force, self.uplift = _Moments(), _Moments()
@@ -136,7 +128,7 @@ class _Aggregates:
 
     def copy(self) -> "_Aggregates":
         out = _Aggregates()
-        out.force, out.uplift = self.force.merged(_EMPTY), self.uplift.merged(_EMPTY)
+        out.force, out.uplift = self.force.copy(), self.uplift.copy()
         out.max, out.min, out.losses, out.max_support = self.max, self.min, self.losses, self.max_support
         return out
 
@@ -157,6 +149,7 @@ class _Aggregates:
             self.max_support = max(self.max_support, float(samples[at_supports, 4].max()))
 
     def statistics(self) -> ContactStatistics | None:
+        """None: fewer than 16 samples in the window."""
         n = self.force.n
         if n < 16:
             return None

@@ -522,16 +522,16 @@ class SimNode(Node):
                 act.note_ignored()
                 return
             status = act.receive(msg.wrench.force.z, sim_s)
-            if self._gate.answered(self._now_s()):
+            run_due = self._gate.answered(self._now_s())   # the lockstep wait is over
+            if run_due:
                 self._lockstep_first_wait = False
-                if not self._stepping:         # (taken inside a step: that step goes on by itself)
-                    self._advance(self._now_s())
         else:
             status = act.receive(msg.wrench.force.z, sim_s)
-            if not self._stepping and self._pacer.rtf > 0.0 and not self._anchor_at_first_tick:
-                # A step already due runs now, with this command, instead of at the next tick: up to one tick
-                # period less command-to-effect latency (only due steps run: the schedule does not move).
-                self._advance(self._now_s())
+            # A step already due runs now, with this command, instead of at the next tick: up to one tick period
+            # less command-to-effect latency (only due steps run: the schedule does not move).
+            run_due = self._pacer.rtf > 0.0 and not self._anchor_at_first_tick
+        if run_due and not self._stepping:     # (taken inside a step: that step goes on by itself)
+            self._advance(self._now_s())
         if status == REJECTED:
             self._warn(f'reject{i}', f'{self.sim.pantograph_names[i]}: non-finite actuator command rejected '
                        f'({act.counters.rejected_nonfinite} so far); holding the previous one')
