@@ -89,10 +89,17 @@ class CommandProbe:
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self._WrenchStamped, self._JointState = WrenchStamped, JointState
         self.pub = self.node.create_publisher(WrenchStamped, '/pantograph/actuator_force', qos)
-        # raw: only the stamp of contact/force is needed (parsed from the CDR bytes); joint_states is decoded
-        self.force_sub = self.node.create_subscription(WrenchStamped, '/contact/force', self._on_force, qos, raw=True)
+        # raw: only the stamp of contact/force is needed (parsed from the CDR bytes); joint_states is decoded.
+        # Received by the probe's own thread (SubscriptionWaiter + take, as the sim's StepLoop takes commands),
+        # not by an executor: rclpy's executor costs ~0.2 ms of CPU per message, and at 2 x 1 kHz the probe took
+        # over a third of a core from the 2-core machine the sim under test runs on.
+        from catenary_ros.nodes.step_loop import StepLoopGroup, SubscriptionWaiter
+        taken_here = StepLoopGroup()
+        self.force_sub = self.node.create_subscription(WrenchStamped, '/contact/force', self._on_force, qos, raw=True,
+                                                       callback_group=taken_here)
         self.joint_sub = self.node.create_subscription(JointState, '/pantograph/joint_states', self._on_joint,
-                                                       qos, raw=True)
+                                                       qos, raw=True, callback_group=taken_here)
+        self._waiter = SubscriptionWaiter(self.context)
         self.lock = threading.Lock()
         self.forces_received = 0
         self._force_rx: OrderedDict[int, tuple[int, int]] = OrderedDict()   # stamp -> (received, source) ns
@@ -113,8 +120,11 @@ class CommandProbe:
 
     # -- receiving -------------------------------------------------------------------------------------------
     def _spin(self) -> None:
+        subs = [self.force_sub, self.joint_sub]
         while not self._stop.is_set() and self.context.ok():
-            self.executor.spin_once(timeout_sec=0.05)
+            if self._waiter.wait(subs, 0.05):
+                self._on_messages(self._take_all(self.force_sub), self._take_all(self.joint_sub))
+            self.executor.spin_once(timeout_sec=0.0)    # (graph events; the probe has no other callbacks)
 
     def _take_all(self, sub) -> list:
         out = []
@@ -125,15 +135,14 @@ class CommandProbe:
                     return out
                 out.append(got)
 
-    def _on_force(self, data, info) -> None:
-        self._on_messages([(data, info)] + self._take_all(self.force_sub), self._take_all(self.joint_sub))
+    def _on_force(self, data, info) -> None:     # (never called: the subscriptions are taken by _spin)
+        self._on_messages([(data, info)], [])
 
     def _on_joint(self, data, info) -> None:
-        self._on_messages(self._take_all(self.force_sub), [(data, info)] + self._take_all(self.joint_sub))
+        self._on_messages([], [(data, info)])
 
     def _on_messages(self, forces, joints) -> None:
-        # Woken for one message, the queues are drained (the executor's per-callback cost would not keep up
-        # with 2 x 1 kHz); every message comes with rmw's reception timestamp, so draining late costs nothing.
+        # Every message comes with rmw's reception timestamp, so draining a queue late costs no accuracy.
         from rclpy.serialization import deserialize_message
         with self.lock:
             for data, info in forces:
@@ -225,6 +234,7 @@ class CommandProbe:
         if self._send_thread is not None:
             self._send_thread.join(timeout=5)
         self._spin_thread.join(timeout=5)
+        self._waiter.close()
         self.executor.shutdown()
         self.node.destroy_node()
         self.context.try_shutdown()

@@ -8,6 +8,8 @@ Stages, in this order (each one alone on the machine; results.json is rewritten 
 run keeps what it measured):
   core        bench_core.run(): step cost vs the LAPACK banded-solve bound, batch real-time factor; the same for
               the reduced (modal) method beside the direct one
+  loop        what serving a 2 ms tick and a 1 kHz command stream costs through rclpy's executor and through
+              the sim node's StepLoop, alternated on an empty node (bench_loop_overhead.py)
   throughput  sim at real_time_factor 0 with and without recording, alternated: steps/s, recording overhead
   live        sim at 1 kHz, real time, all fast topics every step, recording, continuous, with a command probe:
               achieved factor, tick/step lateness, deadline misses, command-to-effect latency, plus a bare
@@ -34,9 +36,9 @@ sys.path.insert(0, str(BENCH))
 sys.path.insert(0, str(BENCH.parent))
 from node_runs import REPO_ROOT  # noqa: E402  (also makes DDS local for this process)
 
-FULL = dict(live_s=300.0, memory_s=1800.0, throughput_s=20.0, throughput_pairs=3, sweep_points=64,
+FULL = dict(loop_s=5.0, loop_pairs=3, live_s=300.0, memory_s=1800.0, throughput_s=20.0, throughput_pairs=3, sweep_points=64,
             live_recording_s=60.0, live_recording_pairs=2)
-QUICK = dict(live_s=30.0, memory_s=0.0, throughput_s=4.0, throughput_pairs=2, sweep_points=0,
+QUICK = dict(loop_s=2.0, loop_pairs=1, live_s=30.0, memory_s=0.0, throughput_s=4.0, throughput_pairs=2, sweep_points=0,
              live_recording_s=5.0, live_recording_pairs=1)
 
 
@@ -111,6 +113,9 @@ def summary_keys(r: dict) -> dict:
         'batch_rtf_reduced_stepping': core.get('batch_rtf_reduced_stepping'),
         'batch_converged_settings': None if _get(core, 'batch_converged') is None else
         f"element {_get(core, 'batch_converged', 'element_length_m')} m, dt {_get(core, 'batch_converged', 'time_step_s')} s",
+        'loop_tick_us_executor': _get(r.get('loop'), 'summary', 'ticks', 'executor_us_per_event'),
+        'loop_tick_us_step_loop': _get(r.get('loop'), 'summary', 'ticks', 'step_loop_us_per_event'),
+        'loop_commands_cpu_ratio': _get(r.get('loop'), 'summary', 'ticks_and_commands', 'ratio'),
         'live_rtf': _get(live, 'sim', 'real_time_factor_achieved_overall'),
         'live_p50_late_ms': _get(live, 'sim', 'tick_lateness', 'p50_ms'),
         'live_p99_late_ms': _get(live, 'sim', 'tick_lateness', 'p99_ms'),
@@ -156,6 +161,9 @@ def table(results: dict) -> str:
             'batch_rtf_reduced', 'batch_rtf_reduced_stepping')), '>= 50 (reduced)'),
         ('reduced: its dropper product alone [us] / RTF bound from it', ' / '.join(_fmt(k.get(x), f) for x, f in (
             ('reduced_dropper_product_us', '.1f'), ('reduced_rtf_bound', '.0f'))), '(floor)'),
+        ('loop: CPU per tick, executor / StepLoop [us]', ' / '.join(_fmt(k.get(x), '.0f') for x in (
+            'loop_tick_us_executor', 'loop_tick_us_step_loop')), ''),
+        ('loop: CPU with 1 kHz commands, StepLoop / executor', _fmt(k.get('loop_commands_cpu_ratio'), '.2f'), ''),
         ('live real-time factor', _fmt(k['live_rtf'], '.4f'), '1.00 +- 0.5 %'),
         ('live tick lateness p50 / p99 / max [ms]', ' / '.join(_fmt(k[x], '.2f') for x in (
             'live_p50_late_ms', 'live_p99_late_ms', 'live_max_late_ms')), 'p99 < 1'),
@@ -186,7 +194,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--quick', action='store_true', help='short version (about a minute or two)')
     parser.add_argument('--json', default=str(BENCH / 'results.json'))
-    parser.add_argument('--skip', nargs='*', default=[], choices=['core', 'throughput', 'live', 'live_recording', 'sweep', 'memory'],
+    parser.add_argument('--skip', nargs='*', default=[], choices=['core', 'loop', 'throughput', 'live', 'live_recording', 'sweep', 'memory'],
                         help='stages to leave out (their keys are null, unless --reuse has them)')
     parser.add_argument('--reuse', metavar='JSON',
                         help='a previous results file: skipped stages are taken from it (marked in "reused")')
@@ -232,6 +240,7 @@ def main(argv=None) -> int:
 
     import bench_core
     import bench_live
+    import bench_loop_overhead
     import bench_memory
 
     def core():
@@ -241,6 +250,7 @@ def main(argv=None) -> int:
         return r
 
     stage('core', core)
+    stage('loop', lambda: bench_loop_overhead.run(plan['loop_s'], plan['loop_pairs']))
     stage('throughput', lambda: bench_live.throughput(plan['throughput_s'], plan['throughput_pairs'],
                                                       progress=_log))
     stage('live', lambda: bench_live.live_run(plan['live_s'], progress=_log))

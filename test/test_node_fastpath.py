@@ -260,7 +260,7 @@ def test_a_command_runs_the_steps_already_due_instead_of_waiting_for_the_tick(mo
             Parameter('tick_period_s', value=0.1), Parameter('record', value=False)])
         now = [time.monotonic()]
         node._now_s = lambda: now[0]
-        node._on_tick()                                     # the first tick anchors the schedule
+        node.on_tick()                                      # the first tick anchors the schedule
         assert node.sim.step_index == 0
         command = WrenchStamped()
         command.wrench.force.z = 40.0

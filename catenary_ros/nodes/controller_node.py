@@ -7,7 +7,8 @@ one state by their header stamp, and answers every state with an actuator comman
 work in both modes of `sim`: free-running (the sim holds the latest command) and lockstep (the sim waits for
 exactly that stamp). Every state updates the law, in stamp order (pairing.py); the newest one of each wake-up
 is answered. The control law (control.py) takes time only from the stamps, so the same states give the
-same commands, bit for bit.
+same commands, bit for bit. The state messages are taken by the node's loop (step_loop.py, without ticks), not
+by rclpy's executor, which would cost about 0.2 ms of CPU per message at 1 kHz.
 
 For a train with several pantographs run one controller per pantograph in its namespace:
 `controller --ros-args -r __ns:=/leading` (then `contact/force` is `/leading/contact/force`).
@@ -26,6 +27,7 @@ from sensor_msgs.msg import JointState
 from catenary_ros.nodes import messages as m
 from catenary_ros.nodes.control import ContactForceController, ControllerGains
 from catenary_ros.nodes.signals import stop_on_sigint_without_keyboard_interrupt
+from catenary_ros.nodes.step_loop import StepLoop, StepLoopGroup
 from catenary_ros.nodes.pairing import StateAssembler
 from catenary_ros.nodes.parameters import ParamSpec, ParameterError, spec_table, check_values, declare
 
@@ -72,6 +74,8 @@ class ControllerNode(Node):
         self.law = ContactForceController(ControllerGains(**values))
         self._pub = self.create_publisher(WrenchStamped, m.ACTUATOR_FORCE, m.qos(m.FAST_QOS_DEPTH))
         self._subs: dict = {}      # part -> subscription; 'force' always, the others while the law uses them
+        self._loop_group = StepLoopGroup()   # the state subscriptions: taken by StepLoop, not by the executor
+        self.exit_requested = False
         self.assembler = StateAssembler(())
         self._subscribe_needed()
         self.commands_sent = 0
@@ -101,7 +105,8 @@ class ControllerNode(Node):
         for part, (msg_type, topic) in topics.items():
             if part in needed and part not in self._subs:
                 self._subs[part] = self.create_subscription(
-                    msg_type, topic, lambda msg, part=part: self._on_message(part, msg), m.qos(m.FAST_QOS_DEPTH))
+                    msg_type, topic, lambda msg, part=part: self._on_states([(part, msg)]), m.qos(m.FAST_QOS_DEPTH),
+                    callback_group=self._loop_group)
             elif part not in needed and part in self._subs:
                 self.destroy_subscription(self._subs.pop(part))
         self.assembler.set_parts(needed)
@@ -114,12 +119,21 @@ class ControllerNode(Node):
             return msg.point.x
         return float(msg.velocity[-1]) if msg.velocity else 0.0     # top mass = panhead
 
-    def _on_message(self, part: str, msg) -> None:
+    # -- what StepLoop drives (no ticks: the state messages wake it) ----------------------------------------
+    tick_period_s = None
+
+    @property
+    def loop_subscriptions(self) -> list:
+        return list(self._subs.values())
+
+    def take_messages(self) -> None:
+        """Everything queued on the state topics, in one go, then the answer."""
+        self._on_states([(part, msg) for part, sub in self._subs.items() for msg in m.take_waiting(sub)])
+
+    def _on_states(self, messages) -> None:
         add = self.assembler.add
-        add(part, m.stamp_to_ns(msg.header.stamp), self._value(part, msg))
-        for other, sub in self._subs.items():      # everything else already queued, in one go
-            for queued in m.take_waiting(sub):
-                add(other, m.stamp_to_ns(queued.header.stamp), self._value(other, queued))
+        for part, msg in messages:
+            add(part, m.stamp_to_ns(msg.header.stamp), self._value(part, msg))
         ready = self.assembler.ready()
         if not ready:
             return
@@ -164,11 +178,16 @@ def main(args=None) -> int:
         return 2
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    loop = StepLoop(node, executor)
     try:
-        executor.spin()
+        loop.run()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():      # (a signal can shut the context down in the middle of a publish: a normal stop)
+            raise
     finally:
+        loop.close()
         executor.remove_node(node)
         node.destroy_node()
         rclpy.try_shutdown()

@@ -1,7 +1,7 @@
 """The `sim` node: the physics core as a live ROS 2 model (`ros2 run catenary_ros sim`).
 
-It holds no physics. A steady-clock timer runs the physics steps that are due (catch-up, several per tick, see
-pacing.py) through `Simulation.step`, publishes the results as messages stamped with the simulated time (and
+It holds no physics. Its own loop (step_loop.py) ticks on the steady clock and runs the physics steps that are
+due (catch-up, several per tick, see pacing.py) through `Simulation.step`, publishes the results as messages stamped with the simulated time (and
 /clock), takes actuator commands (actuator.py), offers reset / pause / step services, validates parameters
 (parameters.py), records every run to MCAP (recording_session.py) and, with `lockstep`, waits at each control
 step for the controller's answer (lockstep.py). Topics, parameters and timing are documented in docs/node.md.
@@ -40,10 +40,11 @@ from catenary_ros.nodes.parameters import (LIVE, SIM_PARAMETERS, ParameterError,
                                            default_model_config_path, publish_every_steps)
 from catenary_ros.nodes.recording_session import RecordingError, RunRecording
 from catenary_ros.nodes.signals import stop_on_sigint_without_keyboard_interrupt
+from catenary_ros.nodes.step_loop import StepLoop, StepLoopGroup
 from catenary_ros.nodes.wire_profile_cdr import WireProfileSerializer
 
 NODE_NAME = 'sim'
-#: Longest a tick keeps stepping before it returns to the executor (services, commands, diagnostics stay
+#: Longest a tick keeps stepping before it returns to the loop (services, commands, diagnostics stay
 #: responsive even when real_time_factor is 0 or the loop is overloaded).
 TICK_BUDGET_S = 0.01
 #: Lockstep, first wait after start/reset: the state is sent again this often until a controller answers, in
@@ -111,8 +112,8 @@ class SimNode(Node):
         self._loop_stats: Optional[LoopStats] = None
         self._node_started_wall_s = time.monotonic()
         self._recording: Optional[RunRecording] = None
-        self._tick_timer = None
         self._diag_timer = None
+        self._command_group = StepLoopGroup()   # the actuator subscriptions: served by StepLoop, not the executor
 
         self._build_run(cfg, startup=True)   # simulation, publishers, pacing, lockstep, recording
         self._diag_timer = self.create_timer(1.0 / p['diagnostics_rate_hz'], self._publish_diagnostics,
@@ -173,10 +174,6 @@ class SimNode(Node):
             self._loop_stats = LoopStats(self._tick_period_s)   # kept over resets: figures of the node's life
         self._loop_stats.tick_period_s = self._tick_period_s
         self._loop_stats.interrupted()
-        if self._tick_timer is not None:
-            self._tick_timer.cancel()
-            self.destroy_timer(self._tick_timer)
-        self._tick_timer = self.create_timer(self._tick_period_s, self._on_tick, clock=self._steady)
         self._late_ticks_reported = 0
         self._timeouts_reported = 0
         self._begin_run(startup)
@@ -231,7 +228,8 @@ class SimNode(Node):
                                for topic, msg_type in m.FAST_TOPIC_TYPES.items()})
             self._pub_topics.append({topic: (pub, pub.topic_name) for topic, pub in self._pubs[-1].items()})
             sub = self.create_subscription(WrenchStamped, ns + m.ACTUATOR_FORCE,
-                                           lambda msg, i=i: self._on_command(i, msg), fast)
+                                           lambda msg, i=i: self._on_command(i, msg), fast,
+                                           callback_group=self._command_group)
             self._subs.append(sub)
             self._actuator_topics.append(sub.topic_name)
             self._actuators.append(ActuatorInput(self.p['actuator_timeout_s'], self.p['max_actuator_force_n']))
@@ -278,11 +276,28 @@ class SimNode(Node):
     def _now_s(self) -> float:
         return time.monotonic()
 
-    def _on_tick(self) -> None:
+    # ==========================================================================================================
+    # what StepLoop drives
+    # ==========================================================================================================
+    @property
+    def tick_period_s(self) -> float:
+        return self._tick_period_s
+
+    @property
+    def loop_subscriptions(self) -> list:
+        return self._subs
+
+    def take_messages(self) -> None:
+        """Every command waiting on an actuator subscription, in arrival order per pantograph."""
+        for i, sub in enumerate(self._subs):
+            for msg in m.take_waiting(sub):
+                self._on_command(i, msg)
+
+    def on_tick(self, until_next_s: Optional[float] = None) -> None:
+        """A tick of the loop; the next one is due in until_next_s."""
         now = self._now_s()
         if self._pacer.rtf > 0.0:       # as fast as possible, ticks have no schedule to be late for
-            until_ns = self._tick_timer.time_until_next_call()
-            self._loop_stats.tick_started(now, None if until_ns is None else until_ns * 1e-9)
+            self._loop_stats.tick_started(now, until_next_s)
         else:
             self._loop_stats.interrupted()
         if self._anchor_at_first_tick:
@@ -337,9 +352,7 @@ class SimNode(Node):
         # command received before step k acts in step k (see docs/node.md, "Actuator commands").
         self._stepping = True
         try:
-            for i, sub in enumerate(self._subs):
-                for msg in m.take_waiting(sub):
-                    self._on_command(i, msg)
+            self.take_messages()
         finally:
             self._stepping = False
         t_s = sim.time_s
@@ -773,15 +786,15 @@ def main(args=None) -> int:
         return 2
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    loop = StepLoop(node, executor)
     # Latency: everything allocated so far (modules, the model, rclpy) is moved out of the garbage collector's
     # reach, so the occasional full collection only scans what the loop allocates (20-25 ms stalls -> ~1 ms).
     gc.collect()
     gc.freeze()
     try:
-        # rclpy's signal handlers (SIGINT and SIGTERM in Jazzy) shut the context down: spin_once then raises
-        # ExternalShutdownException and the finally block still closes the MCAP file.
-        while rclpy.ok() and not node.exit_requested:
-            executor.spin_once(timeout_sec=0.1)
+        # rclpy's signal handlers (SIGINT and SIGTERM in Jazzy) shut the context down: the loop ends (or
+        # spin_once raises ExternalShutdownException) and the finally block still closes the MCAP file.
+        loop.run()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
@@ -790,6 +803,7 @@ def main(args=None) -> int:
         if rclpy.ok():
             raise
     finally:
+        loop.close()
         node.close()
         executor.remove_node(node)
         node.destroy_node()

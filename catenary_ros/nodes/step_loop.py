@@ -1,0 +1,139 @@
+"""The sim node's own loop: paced ticks and actuator commands without a pass of rclpy's executor for either.
+
+rclpy's executor is Python: each spin_once builds its wait set from every entity of the node and dispatches
+through tasks. Measured on the 2-vCPU machine of bench/ (`python bench/bench_loop_overhead.py`): about 190 us of
+CPU per timer callback that does nothing, and the same again for every subscription message. At a 2 ms tick and a
+1 kHz command stream that is a fifth of a core before any physics, and it is what a tick that runs late has to
+catch up on. So the two things that happen a thousand times a second are served here instead:
+
+- ticks: the loop sleeps in rcl_wait until the next tick is due (period `tick_period_s`, anchored when the loop
+  starts; a tick more than a period late skips the ones it missed, as an rcl timer does) and calls the node's
+  `on_tick`;
+- commands: the actuator subscriptions are in a callback group no executor waits on (StepLoopGroup), and in this
+  loop's own wait set (one low-level rclpy WaitSet): a command wakes the loop at once and the node takes it
+  (`take_messages`), so it still acts in the step that is due next (docs/node.md, "Actuator commands").
+
+The example controller runs in the same loop without ticks: its state subscriptions wake it.
+
+Everything else (services, parameter requests, the diagnostics timer, graph events) stays with the executor,
+which the loop polls without blocking every `service_poll_s` (10 ms): a service answers within that, and the
+executor's cost is paid 100 times a second instead of 1,500.
+"""
+from __future__ import annotations
+
+import math
+import time
+from contextlib import ExitStack
+from typing import Optional, Protocol
+
+from rclpy.callback_groups import CallbackGroup
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+SERVICE_POLL_S = 0.01
+
+
+class StepLoopGroup(CallbackGroup):
+    """The callback group of entities the StepLoop serves: an executor never waits on them nor calls them."""
+
+    def can_execute(self, entity) -> bool:
+        return False
+
+    def beginning_execution(self, entity) -> bool:
+        return False
+
+    def ending_execution(self, entity) -> None:
+        pass
+
+
+class LoopedNode(Protocol):
+    """What StepLoop drives (SimNode; ControllerNode without ticks)."""
+    context: object
+    exit_requested: bool
+
+    @property
+    def tick_period_s(self) -> Optional[float]: ...        # None: no ticks, only messages
+
+    @property
+    def loop_subscriptions(self) -> list: ...              # in a StepLoopGroup
+
+    def on_tick(self, until_next_s: float) -> None: ...
+
+    def take_messages(self) -> None: ...                   # one of loop_subscriptions has a message
+
+
+class StepLoop:
+    """`clock` (monotonic seconds) and `waiter` (a SubscriptionWaiter) are replaceable for tests."""
+
+    def __init__(self, node: LoopedNode, executor, service_poll_s: float = SERVICE_POLL_S,
+                 clock=time.monotonic, waiter=None):
+        self.node = node
+        self.executor = executor
+        self.service_poll_s = service_poll_s
+        self._clock = clock
+        self._waiter = waiter if waiter is not None else SubscriptionWaiter(node.context)
+        self._next_tick_s = clock()
+        self._next_poll_s = self._next_tick_s
+
+    def run(self) -> None:
+        """Until the context shuts down (SIGINT, SIGTERM) or the node asks to exit."""
+        node = self.node
+        while node.context.ok() and not node.exit_requested:
+            self.run_once()
+
+    def run_once(self) -> None:
+        node, clock = self.node, self._clock
+        now = clock()
+        period = node.tick_period_s
+        if period is None:
+            self._next_tick_s = math.inf
+        elif now >= self._next_tick_s:
+            missed = math.floor((now - self._next_tick_s) / period)
+            self._next_tick_s += (missed + 1) * period
+            node.on_tick(self._next_tick_s - now)
+        now = clock()
+        if now >= self._next_poll_s:
+            self._next_poll_s = now + self.service_poll_s
+            self.executor.spin_once(timeout_sec=0.0)
+        if node.exit_requested or not node.context.ok():
+            return
+        timeout_s = min(self._next_tick_s, self._next_poll_s) - clock()
+        if self._waiter.wait(node.loop_subscriptions, max(0.0, timeout_s)):
+            node.take_messages()
+
+    def close(self) -> None:
+        self._waiter.close()
+
+
+class SubscriptionWaiter:
+    """Sleep in rcl_wait (the GIL released) until one of some subscriptions has a message, or a timeout: one
+    low-level rclpy WaitSet, kept while the number of subscriptions stays the same. For subscriptions whose
+    messages the caller takes itself (messages.take_waiting), in a StepLoopGroup so no executor competes."""
+
+    def __init__(self, context):
+        self.context = context
+        self._wait_set = None
+        self._size = -1
+
+    def wait(self, subs: list, timeout_s: float) -> bool:
+        """True if a message is waiting on one of `subs` (none: just sleeps)."""
+        if not subs:
+            time.sleep(max(0.0, timeout_s))
+            return False
+        if self._wait_set is None or self._size != len(subs):
+            self.close()
+            self._wait_set = _rclpy.WaitSet(len(subs), 0, 0, 0, 0, 0, self.context.handle)
+            self._size = len(subs)
+        ws = self._wait_set
+        with ExitStack() as in_use:     # the context and subscriptions stay alive while rcl waits (as executors do)
+            in_use.enter_context(self.context.handle)
+            ws.clear_entities()
+            for sub in subs:
+                in_use.enter_context(sub.handle)
+                ws.add_subscription(sub.handle)
+            ws.wait(int(max(0.0, timeout_s) * 1e9))
+            return bool(ws.get_ready_entities('subscription'))
+
+    def close(self) -> None:
+        if self._wait_set is not None:
+            self._wait_set.destroy_when_not_in_use()
+            self._wait_set = None
