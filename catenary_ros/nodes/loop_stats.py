@@ -1,12 +1,12 @@
 """Timing statistics of the sim node's stepping loop: how late ticks wake up and steps finish, deadline misses.
 
-Pure logic, no ROS; the node feeds it wall-clock instants (time.monotonic, the clock of its steady timer).
+Pure logic, no ROS; the node feeds it wall-clock instants (time.monotonic, the clock of its loop's ticks).
 Histograms with fixed bins keep the memory constant however long the node runs (a 30-minute run must not
 grow), at 10 us resolution up to 0.25 s (anything later is counted in the last bin and in `max`).
 
 Definitions (docs/node.md, "Loop timing"):
-- tick lateness: wake-up of the steady timer's callback minus the instant that tick was due (the timer's
-  nominal schedule: timer jitter plus time the executor spent elsewhere, e.g. a subscription callback);
+- tick lateness: wake-up of the loop's tick (step_loop.py) minus the instant that tick was due (its nominal
+  schedule: wake-up jitter plus time the loop spent elsewhere, e.g. in a command or a service);
 - step lateness: when a physics step is done (its messages published) minus the wall instant its simulated time was
   due at (simulated time = real_time_factor x wall time since the schedule's anchor); includes the waiting for
   the next tick, so it is at least 0 and up to one tick period on an idle machine;
@@ -68,7 +68,7 @@ class LoopStats:
         self._next_tick_due_s: Optional[float] = None
 
     def tick_started(self, now_s: float, until_next_s: Optional[float]) -> None:
-        """A tick woke up at now_s; the timer's next call is due in until_next_s (None: unknown)."""
+        """A tick woke up at now_s; the next tick is due in until_next_s (None: unknown)."""
         if self._next_tick_due_s is not None:
             self.tick_lateness.add(now_s - self._next_tick_due_s)
         self._next_tick_due_s = None if until_next_s is None else now_s + until_next_s
@@ -82,7 +82,7 @@ class LoopStats:
             self.deadline_misses += 1
 
     def interrupted(self) -> None:
-        """Pause, reset, lockstep wait: the next tick's lateness is not the timer's fault."""
+        """Pause, reset, lockstep wait: the next tick's lateness is not the loop's fault."""
         self._next_tick_due_s = None
 
     def as_dict(self) -> dict:

@@ -1,6 +1,6 @@
 """Pacing simulated time against a steady wall clock, and measuring the real-time factor achieved.
 
-Pure logic, no ROS. The sim node's timer fires every few milliseconds (one rclpy timer per 1 kHz physics step
+Pure logic, no ROS. The sim node's loop ticks every few milliseconds (one tick per 1 kHz physics step
 would cost more than the step itself in Python); at each tick the Pacer says how many steps are due so that
 simulated time = real_time_factor x wall time since the schedule's anchor, and the node runs them (catch-up).
 
