@@ -72,6 +72,15 @@ def rss_mb(pid: int) -> Optional[float]:
     return None
 
 
+def cpu_s(pid: int) -> Optional[float]:
+    """CPU seconds (user + system, all threads) a process has used so far, from /proc/<pid>/stat."""
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    except (OSError, IndexError, ValueError):
+        return None
+
+
 class CommandProbe:
     """Publishes distinctive actuator commands and finds the first contact-force message computed with each."""
 
@@ -348,6 +357,7 @@ def live_run(seconds: float, tick_period_s: float = 0.002, probe: bool = True, r
         try:
             _wait_started(proc, log)
             t0 = time.monotonic()
+            cpu0 = cpu_s(proc.pid)
             rss.append((0.0, rss_mb(proc.pid)))
             jitter = start_jitter_reference(seconds) if jitter_reference else None
             if prb is not None:
@@ -370,6 +380,8 @@ def live_run(seconds: float, tick_period_s: float = 0.002, probe: bool = True, r
                     break
                 time.sleep(min(0.2, max(0.0, min(end, next_rss) - now)))
             rss.append((time.monotonic() - t0, rss_mb(proc.pid)))
+            cpu1, t1 = cpu_s(proc.pid), time.monotonic()
+            sim_cpu_pct = 100.0 * (cpu1 - cpu0) / (t1 - t0) if cpu0 is not None and cpu1 is not None else None
             if prb is not None:
                 prb.stop_counting()
             figures = _stop_sim(proc, stats_path, log)
@@ -385,7 +397,8 @@ def live_run(seconds: float, tick_period_s: float = 0.002, probe: bool = True, r
             if prb is not None:
                 prb.close()
     warm = next(((t, v) for t, v in rss if t >= warm_s), None) if seconds > warm_s else None
-    out = {'parameters': params, 'wall_s': seconds, 'sim': figures, 'machine_jitter_1khz': machine_jitter,
+    out = {'parameters': params, 'wall_s': seconds, 'sim': figures, 'sim_cpu_pct': sim_cpu_pct,
+           'machine_jitter_1khz': machine_jitter,
            'recording_bytes': bytes_recorded,
            'recording_bytes_per_sim_s': bytes_recorded / figures['sim_time_s'] if figures['sim_time_s'] else None,
            'rss_mb': {'start': rss[0][1], 'end': rss[-1][1], 'growth': rss[-1][1] - rss[0][1],

@@ -117,6 +117,7 @@ def summary_keys(r: dict) -> dict:
         'loop_tick_us_step_loop': _get(r.get('loop'), 'summary', 'ticks', 'step_loop_us_per_event'),
         'loop_commands_cpu_ratio': _get(r.get('loop'), 'summary', 'ticks_and_commands', 'ratio'),
         'live_rtf': _get(live, 'sim', 'real_time_factor_achieved_overall'),
+        'live_sim_cpu_pct': _get(live, 'sim_cpu_pct'),
         'live_p50_late_ms': _get(live, 'sim', 'tick_lateness', 'p50_ms'),
         'live_p99_late_ms': _get(live, 'sim', 'tick_lateness', 'p99_ms'),
         'live_max_late_ms': _get(live, 'sim', 'tick_lateness', 'max_ms'),
@@ -165,6 +166,7 @@ def table(results: dict) -> str:
             'loop_tick_us_executor', 'loop_tick_us_step_loop')), ''),
         ('loop: CPU with 1 kHz commands, StepLoop / executor', _fmt(k.get('loop_commands_cpu_ratio'), '.2f'), ''),
         ('live real-time factor', _fmt(k['live_rtf'], '.4f'), '1.00 +- 0.5 %'),
+        ('live: CPU of the sim process [% of a core]', _fmt(k.get('live_sim_cpu_pct'), '.0f'), ''),
         ('live tick lateness p50 / p99 / max [ms]', ' / '.join(_fmt(k[x], '.2f') for x in (
             'live_p50_late_ms', 'live_p99_late_ms', 'live_max_late_ms')), 'p99 < 1'),
         ('live step lateness p99 [ms]', _fmt(k['live_step_p99_late_ms'], '.2f'), ''),
