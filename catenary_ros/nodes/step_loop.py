@@ -1,10 +1,11 @@
 """The sim node's own loop: paced ticks and actuator commands without a pass of rclpy's executor for either.
 
 rclpy's executor is Python: each spin_once builds its wait set from every entity of the node and dispatches
-through tasks. Measured on the 2-vCPU machine of bench/ (`python bench/bench_loop_overhead.py`): about 190 us of
-CPU per timer callback that does nothing, and the same again for every subscription message. At a 2 ms tick and a
-1 kHz command stream that is a fifth of a core before any physics, and it is what a tick that runs late has to
-catch up on. So the two things that happen a thousand times a second are served here instead:
+through tasks. Measured on the 2-vCPU machine of bench/ (`python bench/bench_loop_overhead.py`): 190-290 us of
+CPU per timer callback that does nothing, and about the same for every subscription message; this loop costs
+110-130 us for either. At a 2 ms tick and a 1 kHz command stream the executor takes ~45 % of a core before any
+physics, and that is time a tick running late has to catch up. So the two things that happen a thousand times a
+second are served here instead:
 
 - ticks: the loop sleeps in rcl_wait until the next tick is due (period `tick_period_s`, anchored when the loop
   starts; a tick more than a period late skips the ones it missed, as an rcl timer does) and calls the node's
