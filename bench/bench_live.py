@@ -87,7 +87,6 @@ class CommandProbe:
     def __init__(self, period_s: float = 0.02):
         import rclpy
         from geometry_msgs.msg import WrenchStamped
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
 
@@ -101,12 +100,13 @@ class CommandProbe:
         # raw: only the stamp of contact/force is needed (parsed from the CDR bytes); joint_states is decoded.
         # Received by the probe's own thread (SubscriptionWaiter + take, as the sim's StepLoop takes commands),
         # not by an executor: rclpy's executor costs ~0.2 ms of CPU per message, and at 2 x 1 kHz the probe took
-        # over a third of a core from the 2-core machine the sim under test runs on.
-        from catenary_ros.nodes.step_loop import StepLoopGroup, SubscriptionWaiter
+        # over a third of a core from the 2-core machine the sim under test runs on. The probe has no other
+        # callbacks, so it needs no executor at all (graph queries such as get_subscription_count need none).
+        from catenary_ros.nodes.step_loop import StepLoopGroup, SubscriptionWaiter, taken_by_the_loop
         taken_here = StepLoopGroup()
-        self.force_sub = self.node.create_subscription(WrenchStamped, '/contact/force', self._on_force, qos, raw=True,
-                                                       callback_group=taken_here)
-        self.joint_sub = self.node.create_subscription(JointState, '/pantograph/joint_states', self._on_joint,
+        self.force_sub = self.node.create_subscription(WrenchStamped, '/contact/force', taken_by_the_loop, qos,
+                                                       raw=True, callback_group=taken_here)
+        self.joint_sub = self.node.create_subscription(JointState, '/pantograph/joint_states', taken_by_the_loop,
                                                        qos, raw=True, callback_group=taken_here)
         self._waiter = SubscriptionWaiter(self.context)
         self.lock = threading.Lock()
@@ -120,8 +120,6 @@ class CommandProbe:
         self.lost = 0
         self._seq = 0
         self._counting = False
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
         self._stop = threading.Event()
         self._spin_thread = threading.Thread(target=self._spin, daemon=True)
         self._spin_thread.start()
@@ -133,7 +131,6 @@ class CommandProbe:
         while not self._stop.is_set() and self.context.ok():
             if self._waiter.wait(subs, 0.05):
                 self._on_messages(self._take_all(self.force_sub), self._take_all(self.joint_sub))
-            self.executor.spin_once(timeout_sec=0.0)    # (graph events; the probe has no other callbacks)
 
     def _take_all(self, sub) -> list:
         out = []
@@ -143,12 +140,6 @@ class CommandProbe:
                 if got is None:
                     return out
                 out.append(got)
-
-    def _on_force(self, data, info) -> None:     # (never called: the subscriptions are taken by _spin)
-        self._on_messages([(data, info)], [])
-
-    def _on_joint(self, data, info) -> None:
-        self._on_messages([], [(data, info)])
 
     def _on_messages(self, forces, joints) -> None:
         # Every message comes with rmw's reception timestamp, so draining a queue late costs no accuracy.
@@ -244,7 +235,6 @@ class CommandProbe:
             self._send_thread.join(timeout=5)
         self._spin_thread.join(timeout=5)
         self._waiter.close()
-        self.executor.shutdown()
         self.node.destroy_node()
         self.context.try_shutdown()
 

@@ -52,7 +52,7 @@ class _EmptyNode:
     """What StepLoop drives, with nothing to do: the loop's own cost."""
 
     def __init__(self, node, subs):
-        self.node, self.context, self.exit_requested = node, node.context, False
+        self.context, self.exit_requested = node.context, False
         self.ticks = self.commands = 0
         self._subs = subs
 

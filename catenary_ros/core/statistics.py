@@ -50,8 +50,10 @@ def lowpass_sos(sample_rate_hz: float, cutoff_hz: float = 20.0) -> np.ndarray | 
 
 
 def lowpass(signal: np.ndarray, sample_rate_hz: float, cutoff_hz: float = 20.0) -> np.ndarray:
-    signal = np.asarray(signal, dtype=float)
-    sos = lowpass_sos(sample_rate_hz, cutoff_hz)
+    return _zero_phase(lowpass_sos(sample_rate_hz, cutoff_hz), np.asarray(signal, dtype=float))
+
+
+def _zero_phase(sos: np.ndarray | None, signal: np.ndarray) -> np.ndarray:
     return signal.copy() if sos is None else sosfiltfilt(sos, signal)
 
 
@@ -208,8 +210,7 @@ class RunningContactStatistics:
         self._at_start = False
 
     def _filtered(self) -> np.ndarray:
-        force = self._tail[:, 1]
-        return force.copy() if self._sos is None else sosfiltfilt(self._sos, force)
+        return _zero_phase(self._sos, self._tail[:, 1])
 
     def result(self) -> ContactStatistics | None:
         """The statistics of everything added so far (None: fewer than 16 samples, or 16 in the window)."""

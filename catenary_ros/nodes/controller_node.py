@@ -19,7 +19,7 @@ import sys
 
 import rclpy
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from sensor_msgs.msg import JointState
@@ -27,7 +27,7 @@ from sensor_msgs.msg import JointState
 from catenary_ros.nodes import messages as m
 from catenary_ros.nodes.control import ContactForceController, ControllerGains
 from catenary_ros.nodes.signals import stop_on_sigint_without_keyboard_interrupt
-from catenary_ros.nodes.step_loop import StepLoop, StepLoopGroup
+from catenary_ros.nodes.step_loop import StepLoop, StepLoopGroup, taken_by_the_loop
 from catenary_ros.nodes.pairing import StateAssembler
 from catenary_ros.nodes.parameters import ParamSpec, ParameterError, spec_table, check_values, declare
 
@@ -104,9 +104,8 @@ class ControllerNode(Node):
         needed = self._needed()
         for part, (msg_type, topic) in topics.items():
             if part in needed and part not in self._subs:
-                self._subs[part] = self.create_subscription(
-                    msg_type, topic, lambda msg, part=part: self._on_states([(part, msg)]), m.qos(m.FAST_QOS_DEPTH),
-                    callback_group=self._loop_group)
+                self._subs[part] = self.create_subscription(msg_type, topic, taken_by_the_loop,
+                                                            m.qos(m.FAST_QOS_DEPTH), callback_group=self._loop_group)
             elif part not in needed and part in self._subs:
                 self.destroy_subscription(self._subs.pop(part))
         self.assembler.set_parts(needed)
@@ -128,12 +127,10 @@ class ControllerNode(Node):
 
     def take_messages(self) -> None:
         """Everything queued on the state topics, in one go, then the answer."""
-        self._on_states([(part, msg) for part, sub in self._subs.items() for msg in m.take_waiting(sub)])
-
-    def _on_states(self, messages) -> None:
         add = self.assembler.add
-        for part, msg in messages:
-            add(part, m.stamp_to_ns(msg.header.stamp), self._value(part, msg))
+        for part, sub in self._subs.items():
+            for msg in m.take_waiting(sub):
+                add(part, m.stamp_to_ns(msg.header.stamp), self._value(part, msg))
         ready = self.assembler.ready()
         if not ready:
             return
@@ -180,12 +177,7 @@ def main(args=None) -> int:
     executor.add_node(node)
     loop = StepLoop(node, executor)
     try:
-        loop.run()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():      # (a signal can shut the context down in the middle of a publish: a normal stop)
-            raise
+        loop.run()      # until SIGINT / SIGTERM
     finally:
         loop.close()
         executor.remove_node(node)

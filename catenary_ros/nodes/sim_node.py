@@ -1,8 +1,8 @@
 """The `sim` node: the physics core as a live ROS 2 model (`ros2 run catenary_ros sim`).
 
 It holds no physics. Its own loop (step_loop.py) ticks on the steady clock and runs the physics steps that are
-due (catch-up, several per tick, see pacing.py) through `Simulation.step`, publishes the results as messages stamped with the simulated time (and
-/clock), takes actuator commands (actuator.py), offers reset / pause / step services, validates parameters
+due (catch-up, several per tick, see pacing.py) through `Simulation.step`, publishes the results as messages
+stamped with the simulated time (and /clock), takes actuator commands (actuator.py), offers reset / pause / step services, validates parameters
 (parameters.py), records every run to MCAP (recording_session.py) and, with `lockstep`, waits at each control
 step for the controller's answer (lockstep.py). Topics, parameters and timing are documented in docs/node.md.
 """
@@ -19,7 +19,7 @@ from typing import Any, Optional
 import rclpy
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -40,7 +40,7 @@ from catenary_ros.nodes.parameters import (LIVE, SIM_PARAMETERS, ParameterError,
                                            default_model_config_path, publish_every_steps)
 from catenary_ros.nodes.recording_session import RecordingError, RunRecording
 from catenary_ros.nodes.signals import stop_on_sigint_without_keyboard_interrupt
-from catenary_ros.nodes.step_loop import StepLoop, StepLoopGroup
+from catenary_ros.nodes.step_loop import StepLoop, StepLoopGroup, taken_by_the_loop
 from catenary_ros.nodes.wire_profile_cdr import WireProfileSerializer
 
 NODE_NAME = 'sim'
@@ -227,8 +227,7 @@ class SimNode(Node):
             self._pubs.append({topic: self.create_publisher(msg_type, ns + topic, fast)
                                for topic, msg_type in m.FAST_TOPIC_TYPES.items()})
             self._pub_topics.append({topic: (pub, pub.topic_name) for topic, pub in self._pubs[-1].items()})
-            sub = self.create_subscription(WrenchStamped, ns + m.ACTUATOR_FORCE,
-                                           lambda msg, i=i: self._on_command(i, msg), fast,
+            sub = self.create_subscription(WrenchStamped, ns + m.ACTUATOR_FORCE, taken_by_the_loop, fast,
                                            callback_group=self._command_group)
             self._subs.append(sub)
             self._actuator_topics.append(sub.topic_name)
@@ -792,16 +791,7 @@ def main(args=None) -> int:
     gc.collect()
     gc.freeze()
     try:
-        # rclpy's signal handlers (SIGINT and SIGTERM in Jazzy) shut the context down: the loop ends (or
-        # spin_once raises ExternalShutdownException) and the finally block still closes the MCAP file.
-        loop.run()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        # A signal can shut the context down in the middle of a callback (e.g. between two publishes of a
-        # tick); that is a normal stop. Anything else is a bug and shows its traceback.
-        if rclpy.ok():
-            raise
+        loop.run()      # until SIGINT / SIGTERM or exit_at_end; the finally block still closes the MCAP file
     finally:
         loop.close()
         node.close()

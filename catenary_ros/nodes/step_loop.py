@@ -28,6 +28,7 @@ from contextlib import ExitStack
 from typing import Optional, Protocol
 
 from rclpy.callback_groups import CallbackGroup
+from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
 SERVICE_POLL_S = 0.01
@@ -44,6 +45,11 @@ class StepLoopGroup(CallbackGroup):
 
     def ending_execution(self, entity) -> None:
         pass
+
+
+def taken_by_the_loop(msg) -> None:
+    """The callback of a StepLoopGroup subscription (create_subscription needs one): never called, the loop
+    takes the messages itself."""
 
 
 class LoopedNode(Protocol):
@@ -76,10 +82,18 @@ class StepLoop:
         self._next_poll_s = self._next_tick_s
 
     def run(self) -> None:
-        """Until the context shuts down (SIGINT, SIGTERM) or the node asks to exit."""
+        """Until the context shuts down (rclpy's SIGINT and SIGTERM handlers do that) or the node asks to exit."""
         node = self.node
-        while node.context.ok() and not node.exit_requested:
-            self.run_once()
+        try:
+            while node.context.ok() and not node.exit_requested:
+                self.run_once()
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except Exception:
+            # A signal can shut the context down in the middle of a callback (e.g. between two publishes of a
+            # tick); that is a normal stop. Anything else is a bug and shows its traceback.
+            if node.context.ok():
+                raise
 
     def run_once(self) -> None:
         node, clock = self.node, self._clock
