@@ -3,8 +3,10 @@
 A loop sleeps to 1 kHz deadlines, optionally busy-waits `--busy-us` per tick (the sim's step work holds the GIL
 for ~0.6 ms per 1 ms), and writes 7 messages per tick (the sizes of the sim's fast topics) into McapRecorder with
 its background writer thread, or into none. Runs alternate recording off / on, `--pairs` times; the table has the
-loop's wake-up lateness (p50, p99, max) and the ticks more than 1 ms late. Not a test: the numbers depend on the
-machine.
+loop's wake-up lateness (p50, p99, max) and the ticks more than 1 ms late. With recording, it also has the worst
+lateness while the writer writes a chunk (median over the chunks) next to the same half a second later, when the
+writer idles: that pair is the writer's own effect, apart from the machine's stalls. Not a test: the numbers depend
+on the machine.
 
     python bench/bench_recorder_gil.py [--seconds 15] [--pairs 2] [--busy-us 600] [--chunk-kib 1024]
 """
@@ -26,11 +28,47 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 MESSAGE_BYTES = (60, 80, 90, 140, 180, 44, 360)
 
 
+def watch_chunk_writes(recorder) -> list:
+    """(start, end) monotonic times of each chunk the writer thread writes, appended as it goes."""
+    windows, write_chunk = [], recorder._write_chunk
+
+    def timed(chunk):
+        start = time.monotonic()
+        write_chunk(chunk)
+        windows.append((start, time.monotonic()))
+    recorder._write_chunk = timed
+    return windows
+
+
+def worst_lateness_in(wakes: np.ndarray, late_ms: np.ndarray, windows: list, shift_s: float = 0.0) -> list:
+    """Per window (start, end), shifted by shift_s, the worst lateness of the loop's wake-ups that
+    were due or came within it."""
+    due = wakes - late_ms * 1e-3
+    worst = []
+    for start, end in windows:
+        inside = (wakes >= start + shift_s) & (due <= end + shift_s)
+        if inside.any():
+            worst.append(float(late_ms[inside].max()))
+    return worst
+
+
+def lateness_during_writes(wakes: np.ndarray, late_ms: np.ndarray, windows: list) -> dict:
+    """The loop's worst lateness while the writer wrote a chunk (median over the chunks), and the
+    same in windows as long half a second later, when it idles: the machine's own stalls hit both
+    alike, so the difference is the writer's (its GIL holds)."""
+    during = worst_lateness_in(wakes, late_ms, windows)
+    idle = worst_lateness_in(wakes, late_ms, windows, shift_s=0.5)
+    median = lambda x: float(np.median(x)) if x else None      # noqa: E731
+    return {'chunk_writes': len(windows), 'write_ms_p50': median([1e3 * (b - a) for a, b in windows]),
+            'worst_in_write_p50_ms': median(during), 'worst_in_idle_p50_ms': median(idle)}
+
+
 def run_loop(seconds: float, busy_s: float, recorder) -> dict:
     topics = tuple(f'/bench/t{i}' for i in range(len(MESSAGE_BYTES)))
     datas = [os.urandom(n) for n in MESSAGE_BYTES]
     work = np.ones(2000)
-    period, late, log_ns = 0.001, [], 0
+    period, late, wakes, log_ns = 0.001, [], [], 0
+    windows = watch_chunk_writes(recorder) if recorder is not None else []
     next_s = time.monotonic()
     end = next_s + seconds
     while next_s < end:
@@ -38,7 +76,9 @@ def run_loop(seconds: float, busy_s: float, recorder) -> dict:
         wait = next_s - time.monotonic()
         if wait > 0:
             time.sleep(wait)
-        late.append(time.monotonic() - next_s)
+        woke = time.monotonic()
+        late.append(woke - next_s)
+        wakes.append(woke)
         busy_until = time.perf_counter() + busy_s
         while time.perf_counter() < busy_until:
             work.sum()
@@ -46,8 +86,9 @@ def run_loop(seconds: float, busy_s: float, recorder) -> dict:
             log_ns += 1_000_000
             recorder.write_many(topics, datas, log_ns)
     ms = 1e3 * np.array(late)
+    during = lateness_during_writes(np.array(wakes), ms, windows) if recorder is not None else {}
     return {'p50_ms': float(np.percentile(ms, 50)), 'p99_ms': float(np.percentile(ms, 99)),
-            'max_ms': float(ms.max()), 'over_1ms': int((ms > 1.0).sum()), 'ticks': len(ms)}
+            'max_ms': float(ms.max()), 'over_1ms': int((ms > 1.0).sum()), 'ticks': len(ms), **during}
 
 
 def measure(recording: bool, seconds: float, busy_s: float, chunk_bytes: int) -> dict:
@@ -79,10 +120,15 @@ def main(argv=None) -> int:
     runs = [measure(recording, a.seconds, a.busy_us * 1e-6, a.chunk_kib * 1024)
             for _ in range(a.pairs) for recording in (False, True)]
     print(f'1 kHz loop, {a.busy_us:g} us busy per tick, {a.chunk_kib} KiB chunks, {a.seconds:g} s per run')
-    print(f'{"recording":<10} {"p50 ms":>8} {"p99 ms":>8} {"max ms":>8} {"> 1 ms":>8}')
+    print(f'{"recording":<10} {"p50 ms":>8} {"p99 ms":>8} {"max ms":>8} {"> 1 ms":>8}   '
+          f'{"chunks":>6} {"write ms":>8} {"worst in write":>14} {"0.5 s later":>11}')
     for r in runs:
-        print(f'{"on" if r["recording"] else "off":<10} {r["p50_ms"]:>8.3f} {r["p99_ms"]:>8.3f} {r["max_ms"]:>8.2f} '
-              f'{r["over_1ms"]:>8d}')
+        line = (f'{"on" if r["recording"] else "off":<10} {r["p50_ms"]:>8.3f} {r["p99_ms"]:>8.3f} {r["max_ms"]:>8.2f} '
+                f'{r["over_1ms"]:>8d}')
+        if r.get('worst_in_write_p50_ms') is not None:
+            line += (f'   {r["chunk_writes"]:>6d} {r["write_ms_p50"]:>8.2f} {r["worst_in_write_p50_ms"]:>14.3f} '
+                     f'{r["worst_in_idle_p50_ms"]:>11.3f}')
+        print(line)
     if a.json:
         a.json.write_text(json.dumps({'busy_us': a.busy_us, 'chunk_kib': a.chunk_kib, 'seconds': a.seconds,
                                       'runs': runs}, indent=2))

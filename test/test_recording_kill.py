@@ -38,6 +38,31 @@ def _recording_with_chunks(record_dir, chunks, wait_until, proc):
     return wait_until(ready, 15, f'a recording with {chunks} complete chunks')
 
 
+def _compressor_helpers_of(pid: int) -> list:
+    """Pids of the recorder's compressor processes (catenary_ros.recording.compressor) whose parent is `pid`."""
+    helpers = []
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmdline = (entry / 'cmdline').read_bytes()
+            ppid = next(int(line.split()[1]) for line in (entry / 'status').read_text().splitlines()
+                        if line.startswith('PPid:'))
+        except (OSError, StopIteration):
+            continue
+        if ppid == pid and b'catenary_ros.recording.compressor' in cmdline:
+            helpers.append(int(entry.name))
+    return helpers
+
+
+def _ended(pid: int) -> bool:
+    try:
+        state = next(line for line in Path(f'/proc/{pid}/status').read_text().splitlines() if line.startswith('State:'))
+    except (OSError, StopIteration):
+        return True
+    return 'Z' in state.split()[1]     # a zombie nobody reaps has ended too
+
+
 def test_sigterm_leaves_a_complete_indexed_file(tmp_path, start_installed, wait_until):
     from rosbags.highlevel import AnyReader
     record_dir = tmp_path / 'rec'
@@ -79,12 +104,15 @@ def test_sigkill_loses_at_most_the_open_chunk_and_recovers(tmp_path, start_insta
         proc = _start_sim(start_installed, record_dir)
         path = _recording_with_chunks(record_dir, 3, wait_until, proc)
         wait_until(lambda: watcher.latest_ns is not None, 10, '/clock from the sim')
+        helpers = _compressor_helpers_of(proc.popen.pid)
         proc.popen.send_signal(signal.SIGKILL)
         code, _, _ = proc.wait(timeout_s=10)
         reached_ns = watcher.latest_ns      # sim time the node had published at the kill
     finally:
         watcher.close()
     assert code == -signal.SIGKILL
+    assert len(helpers) == 1, 'the recording node compresses its chunks in one helper process'
+    wait_until(lambda: _ended(helpers[0]), 10, 'the compressor helper to end with its SIGKILLed node')
     damaged = scan(path)
     assert not damaged.complete
     out = tmp_path / 'recovered.mcap'

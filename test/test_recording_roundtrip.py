@@ -216,6 +216,54 @@ def test_packed_chunks_are_the_bytes_mcaps_own_writer_writes(tmp_path):
     assert files[(True, True)] == reference
 
 
+def _fast_steps(steps: int) -> list:
+    """The fast topics' CDR bytes per step, serialized once (rclpy leaves padding bytes undefined)."""
+    from rclpy.serialization import serialize_message
+    from recording_samples import make_message
+    fast = tuple(t for t in topic_types() if t not in ('/catenary/wire_profile', '/diagnostics'))
+    return [(fast, [serialize_message(make_message(t, k, k * 1_000_000)) for t in fast]) for k in range(steps)]
+
+
+def _record_steps(rec, steps: list, flush_at: int):
+    """Records the steps, a flush() after step `flush_at`, and closes; the compressor process seen
+    before close()."""
+    from recording_samples import qos
+    for topic, cls in topic_types().items():
+        rec.register(topic, cls, qos(100))
+    for k, (topics, datas) in enumerate(steps):
+        rec.write_many(topics, datas, k * 1_000_000)
+        if k == flush_at:
+            rec.flush()
+    pid = rec.compressor_pid
+    rec.close()
+    return pid
+
+
+def test_chunks_packed_in_blocks_with_gil_hand_overs_are_the_same_bytes(tmp_path, monkeypatch):
+    """The writer thread packs a chunk's records a block at a time (open_chunk.BLOCK_BYTES) and
+    sleeps between two blocks, so that the node's loop gets the GIL within one block's work. With
+    blocks of 4 steps, the file is byte for byte the inline recorder's (whole-chunk blocks, no
+    pauses, compressed in the caller), and the writer thread paused at least once per block. The
+    background recorder had its chunks compressed by its helper process."""
+    from catenary_ros.recording import open_chunk, writer
+    from catenary_ros.recording.open_chunk import HEADER_BYTES
+    steps, flush_at = _fast_steps(400), 150
+    inline = tmp_path / 'inline.mcap'
+    _record_steps(McapRecorder(str(inline), RecorderOptions(background=False, flush_interval_s=3600.0)),
+                  steps, flush_at)
+    pauses = []
+    monkeypatch.setattr(open_chunk, 'BLOCK_BYTES', 2 * 1024)
+    monkeypatch.setattr(writer, '_hand_over_the_gil', lambda: pauses.append(1))
+    blocked = tmp_path / 'blocked.mcap'
+    background = McapRecorder(str(blocked), RecorderOptions(flush_interval_s=3600.0))
+    assert _record_steps(background, steps, flush_at) is not None
+    assert background.compressor_failure is None
+    assert blocked.read_bytes() == inline.read_bytes()
+    smallest_step = min(sum(map(len, datas)) + HEADER_BYTES * len(datas) for _, datas in steps)
+    assert smallest_step >= 512      # so a block is at most 4 steps: chunks of 151 and 249 steps, 101 blocks
+    assert len(pauses) >= -(-(flush_at + 1) // 4) + -(-(len(steps) - flush_at - 1) // 4)
+
+
 def test_write_many_refuses_bad_arguments(tmp_path):
     from std_msgs.msg import Bool
     from rclpy.serialization import serialize_message

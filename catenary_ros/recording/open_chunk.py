@@ -16,7 +16,7 @@ from __future__ import annotations
 import struct
 import time
 from array import array
-from typing import Dict, Iterator, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, Iterator, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 from mcap.opcode import Opcode
@@ -32,6 +32,9 @@ _HEADER_STRUCT = struct.Struct('<BQHIQQ')   # HEADER, for a record or two
 _ENTRY_STRUCT = struct.Struct('<QQ')        # _INDEX_ENTRY
 #: runs of at most this many steps are packed record by record (a single write(), the wire profile)
 _FEW_STEPS = 4
+#: records are built this many bytes at a time (see OpenChunk.build)
+BLOCK_BYTES = 128 * 1024
+Buffer = Union[bytes, memoryview, np.ndarray]
 
 
 class _Run:
@@ -49,20 +52,21 @@ class _Run:
     def steps(self) -> int:
         return len(self.log_times)
 
-    def records(self) -> Tuple[np.ndarray, List[Tuple[int, np.ndarray]]]:
-        """The run's Message records (steps x record bytes, uint8) and, per message of a step,
-        (channel, offsets of its records within the run's bytes)."""
-        n = self.steps
+    def records(self, start: int, stop: int) -> Tuple[np.ndarray, List[Tuple[int, np.ndarray]]]:
+        """The Message records of steps [start, stop) (steps x record bytes, uint8) and, per
+        message of a step, (channel, offsets of its records within those bytes)."""
+        n = stop - start
         step_data = sum(self.sizes)
         step_bytes = step_data + HEADER_BYTES * len(self.sizes)
         out = np.empty((n, step_bytes), dtype=np.uint8)
-        data = np.frombuffer(self.data, dtype=np.uint8).reshape(n, step_data)
+        data = np.frombuffer(self.data, dtype=np.uint8, count=n * step_data,
+                             offset=start * step_data).reshape(n, step_data)
         header = np.empty(n, dtype=HEADER)
         header['opcode'] = int(Opcode.MESSAGE)
-        header['log_time'] = np.frombuffer(self.log_times, dtype=np.uint64)
-        header['publish_time'] = np.frombuffer(self.publish_times, dtype=np.uint64)
+        header['log_time'] = np.frombuffer(self.log_times, dtype=np.uint64)[start:stop]
+        header['publish_time'] = np.frombuffer(self.publish_times, dtype=np.uint64)[start:stop]
         header_bytes = header.view(np.uint8).reshape(n, HEADER_BYTES)
-        steps = np.arange(n, dtype=np.uint64)
+        steps = np.arange(start, stop, dtype=np.uint64)
         offsets = []
         at, source = 0, 0
         for channel, size, first in zip(self.channels, self.sizes, self.first_sequences):
@@ -71,7 +75,7 @@ class _Run:
             header['sequence'] = (first + steps) & 0xFFFFFFFF
             out[:, at:at + HEADER_BYTES] = header_bytes
             out[:, at + HEADER_BYTES:at + HEADER_BYTES + size] = data[:, source:source + size]
-            offsets.append((channel, steps * step_bytes + at))
+            offsets.append((channel, (steps - np.uint64(start)) * np.uint64(step_bytes) + np.uint64(at)))
             at += HEADER_BYTES + size
             source += size
         return out, offsets
@@ -120,30 +124,44 @@ class OpenChunk:
         self.count += n
         self.size += n * HEADER_BYTES + sum(sizes)
 
-    def build(self, base: int = 0) -> Tuple[List[bytes], Dict[int, bytes]]:
+    def build(self, base: int = 0, pause: Optional[Callable[[], None]] = None,
+              block_bytes: Optional[int] = None) -> Tuple[List[Buffer], Dict[int, bytes]]:
         """The records (pieces, back to back) and each channel's message index entries (the
-        body of its MessageIndex record), for a chunk whose records start at offset `base`."""
-        pieces: List[bytes] = []
+        body of its MessageIndex record), for a chunk whose records start at offset `base`.
+
+        Built in blocks of about `block_bytes`, calling `pause()` between two blocks: a writer
+        thread passes one that sleeps, so that a loop waiting for the GIL gets it within one
+        block's work (~0.1 ms) instead of the whole chunk's (~1 ms)."""
+        pieces: List[Buffer] = []
         entries: Dict[int, list] = {}     # channel -> index entries (arrays, or bytes of one)
         at = base
+        block_bytes = BLOCK_BYTES if block_bytes is None else block_bytes
         for run in self.runs:
             if run.steps <= _FEW_STEPS:     # numpy's per-call cost would dominate: pack each record
                 at = self._pack_few(run, at, pieces, entries)
                 continue
-            records, offsets = run.records()
+            step_bytes = sum(run.sizes) + HEADER_BYTES * len(run.sizes)
+            block_steps = max(_FEW_STEPS, block_bytes // step_bytes)
             log_times = np.frombuffer(run.log_times, dtype=np.uint64)
-            for channel, offset in offsets:
-                pairs = np.empty(run.steps, dtype=_INDEX_ENTRY)
-                pairs['log_time'] = log_times
-                pairs['offset'] = offset + np.uint64(at)
-                entries.setdefault(channel, []).append(pairs)
-            pieces.append(records.tobytes())
-            at += records.size
+            for start in range(0, run.steps, block_steps):
+                if pause is not None and pieces:
+                    pause()
+                stop = min(start + block_steps, run.steps)
+                records, offsets = run.records(start, stop)
+                for channel, offset in offsets:
+                    pairs = np.empty(stop - start, dtype=_INDEX_ENTRY)
+                    pairs['log_time'] = log_times[start:stop]
+                    pairs['offset'] = offset + np.uint64(at)
+                    entries.setdefault(channel, []).append(pairs)
+                pieces.append(records.reshape(-1))
+                at += records.size
+        if pause is not None and pieces:
+            pause()
         return pieces, {c: b''.join(p if type(p) is bytes else p.tobytes() for p in parts)
                         for c, parts in entries.items()}
 
     @staticmethod
-    def _pack_few(run: _Run, at: int, pieces: List[bytes], entries: Dict[int, list]) -> int:
+    def _pack_few(run: _Run, at: int, pieces: List[Buffer], entries: Dict[int, list]) -> int:
         view = memoryview(run.data)
         source = 0
         for k in range(run.steps):

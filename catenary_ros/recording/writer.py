@@ -16,6 +16,12 @@ message records into the open chunk right away (open_chunk.py: ~0.5 us per messa
 still in the caller's cache). A background thread compresses and writes whole chunks
 (batch_writer.BatchWriter, on mcap's Writer) and closes a chunk that an idle caller left open
 past the flush interval.
+
+Cost to a caller's loop in the same process (the sim node's): the writer thread builds a
+chunk's records a block at a time and sleeps between blocks (_hand_over_the_gil), and has the
+zstd compression and CRC done by a helper process (compressor.py; in this thread if that one
+is gone), so a tick that falls into a chunk write waits for one block, not the whole chunk.
+`python bench/bench_recorder_gil.py` measures it.
 """
 import collections
 import dataclasses
@@ -28,6 +34,7 @@ from mcap.writer import CompressionType
 from mcap.writer import LIBRARY_IDENTIFIER as _MCAP_LIBRARY
 
 from .batch_writer import BatchWriter
+from .compressor import CompressorGone, CompressorProcess
 from .msg_definitions import full_definition_text, type_hash, type_name_of
 from .open_chunk import OpenChunk
 from .qos import profiles_to_yaml
@@ -36,6 +43,20 @@ PROFILE = 'ros2'
 LIBRARY = f'catenary_ros.recording; {_MCAP_LIBRARY}'
 _COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
                 'none': CompressionType.NONE}
+
+
+#: how long the writer thread sleeps between two blocks of a chunk's packing (OpenChunk.build)
+GIL_HAND_OVER_S = 20e-6
+
+
+def _hand_over_the_gil() -> None:
+    """Let a thread that waits for the GIL (the node's loop, woken for its tick) take it now.
+
+    Why a sleep: a thread that only releases the GIL and takes it back (sleep(0), a numpy
+    call) almost always gets it again before the waiting one has woken, which would then
+    wait for the interpreter's 5 ms switch interval or the end of the chunk. A real sleep
+    (Linux makes it ~60 us) leaves it the GIL."""
+    time.sleep(GIL_HAND_OVER_S)
 
 
 class RecordingError(RuntimeError):
@@ -51,6 +72,7 @@ class RecorderOptions:
     compression: str = 'zstd'             # 'zstd', 'lz4' or 'none'
     fsync: bool = True                    # fsync each chunk: the bound holds for power loss
     background: bool = True               # compress and write in a worker thread
+    compressor_process: bool = True       # background zstd: compress in a helper process (compressor.py)
     max_pending_chunks: int = 64          # write() waits when the worker is this many chunks behind
 
     def validate(self) -> None:
@@ -155,6 +177,11 @@ class McapRecorder:
         self._writer: Optional[BatchWriter] = None
         self._bytes_finished_files = 0
         self._synced_size = 0
+        # zstd in a helper process, started with the first chunk; None once it failed
+        self._compressor: Optional[CompressorProcess] = None
+        self._use_compressor = (self.options.background and self.options.compressor_process
+                                and self.options.compression == 'zstd')
+        self.compressor_failure: Optional[str] = None
         self._open_file(self._base_path)
         self._stop = threading.Event()
         self._worker = None
@@ -175,6 +202,11 @@ class McapRecorder:
     @property
     def closed(self) -> bool:
         return self._closed
+
+    @property
+    def compressor_pid(self) -> Optional[int]:
+        """The helper process compressing the chunks (compressor.py), if one is running."""
+        return self._compressor.pid if self._compressor is not None else None
 
     def register(self, topic: str, msg_type: type, qos) -> None:
         """Declare a topic (fully resolved name) before its first write()."""
@@ -314,6 +346,8 @@ class McapRecorder:
             self._error = exc
         finally:
             self._close_file()
+            if self._compressor is not None:
+                self._compressor.close()
         if self._error is not None:
             raise RecordingError(f'{self.path}: recording failed: {self._error}')
 
@@ -452,8 +486,22 @@ class McapRecorder:
         opts = self.options
         if opts.split_size_bytes is not None and self._file.size >= opts.split_size_bytes:
             self._rotate()
-        self._writer.add_chunk(chunk)
+        self._writer.add_chunk(chunk, pause=_hand_over_the_gil if self._worker is not None else None)
         self._sync()
+
+    def _compress_chunk(self, data: bytes):
+        """(zstd frame, CRC) of a chunk: by the helper process, else here (from its first failure on)."""
+        if self._use_compressor:
+            try:
+                if self._compressor is None:
+                    self._compressor = CompressorProcess()
+                    self._compressor.start()
+                return self._compressor.compress(data)
+            except (CompressorGone, OSError) as exc:
+                self._use_compressor = False
+                self._compressor = None
+                self.compressor_failure = str(exc)
+        return self._writer.compress_here(data)
 
     def _sync(self, force: bool = False) -> None:
         if self._file.size != self._synced_size or force:
@@ -474,7 +522,8 @@ class McapRecorder:
         self.paths.append(path)
         self._writer = BatchWriter(self._file, chunk_size=int(self.options.chunk_size_bytes),
                                    compression=_COMPRESSION[self.options.compression],
-                                   index_spill_dir=os.path.dirname(os.path.abspath(path)))
+                                   index_spill_dir=os.path.dirname(os.path.abspath(path)),
+                                   compress=self._compress_chunk)
         self._writer.start(profile=PROFILE, library=LIBRARY)
         self._synced_size = 0
 
