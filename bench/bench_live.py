@@ -72,6 +72,20 @@ def rss_mb(pid: int) -> Optional[float]:
     return None
 
 
+def children(pid: int) -> list:
+    """Pids of the processes whose parent is `pid` (the recorder's compressor helper, for the sim)."""
+    found = []
+    for entry in Path('/proc').iterdir():
+        if entry.name.isdigit():
+            try:
+                status = (entry / 'status').read_text()
+            except OSError:
+                continue
+            if any(line.split()[1:2] == [str(pid)] for line in status.splitlines() if line.startswith('PPid:')):
+                found.append(int(entry.name))
+    return found
+
+
 def cpu_s(pid: int) -> Optional[float]:
     """CPU seconds (user + system, all threads) a process has used so far, from /proc/<pid>/stat."""
     try:
@@ -372,6 +386,9 @@ def live_run(seconds: float, tick_period_s: float = 0.002, probe: bool = True, r
             rss.append((time.monotonic() - t0, rss_mb(proc.pid)))
             cpu1, t1 = cpu_s(proc.pid), time.monotonic()
             sim_cpu_pct = 100.0 * (cpu1 - cpu0) / (t1 - t0) if cpu0 is not None and cpu1 is not None else None
+            helpers = children(proc.pid)
+            helper_rss = [rss_mb(pid) for pid in helpers]
+            helper_cpu = [cpu_s(pid) for pid in helpers]       # since it started, with the first chunk
             if prb is not None:
                 prb.stop_counting()
             figures = _stop_sim(proc, stats_path, log)
@@ -388,6 +405,9 @@ def live_run(seconds: float, tick_period_s: float = 0.002, probe: bool = True, r
                 prb.close()
     warm = next(((t, v) for t, v in rss if t >= warm_s), None) if seconds > warm_s else None
     out = {'parameters': params, 'wall_s': seconds, 'sim': figures, 'sim_cpu_pct': sim_cpu_pct,
+           'helper_processes': len(helpers),
+           'helper_rss_mb': sum(v for v in helper_rss if v is not None) if helpers else None,
+           'helper_cpu_pct': (100.0 * sum(v for v in helper_cpu if v is not None) / (t1 - t0)) if helpers else None,
            'machine_jitter_1khz': machine_jitter,
            'recording_bytes': bytes_recorded,
            'recording_bytes_per_sim_s': bytes_recorded / figures['sim_time_s'] if figures['sim_time_s'] else None,
