@@ -162,3 +162,27 @@ def test_the_helper_runs_at_idle_priority(tmp_path):
         assert os.sched_getscheduler(pid) == os.SCHED_IDLE
     finally:
         rec.close()
+
+
+def test_a_stopped_helper_does_not_hang_the_writer_on_a_chunk_larger_than_the_pipe():
+    """The pipe holds 1 MiB at most: a 3 MB chunk to a helper that reads nothing must time out, not block."""
+    import threading
+    from catenary_ros.recording.compressor import CompressorGone
+    helper = CompressorProcess(answer_timeout_s=0.3)
+    helper.start()
+    pid = helper.pid
+    os.kill(pid, signal.SIGSTOP)
+    outcome = []
+
+    def compress():
+        try:
+            helper.compress(os.urandom(3_000_000))
+            outcome.append('answered')
+        except CompressorGone as exc:
+            outcome.append(str(exc))
+    thread = threading.Thread(target=compress, daemon=True)
+    thread.start()
+    thread.join(20)
+    assert not thread.is_alive(), 'compress() blocked on a helper that takes nothing'
+    assert outcome and 'not taken within 0.3 s' in outcome[0]
+    assert _gone(pid) and helper.pid is None

@@ -12,8 +12,8 @@ they were (writer.py).
 The helper runs at SCHED_IDLE: on a machine whose cores are all busy (the node's loop, its DDS
 threads, a controller), the kernel lets any of them preempt it at once when it wakes, instead
 of waiting for the helper's time slice. A chunk takes ~2 ms of its CPU per second of recording;
-if it is starved anyway (or hangs), it has `answer_timeout_s` to answer, then it is killed and
-the writer thread compresses itself.
+if it is starved anyway (or hangs), it has `answer_timeout_s` to take the chunk and as long
+to answer, then it is killed and the writer thread compresses itself.
 
 The helper ignores SIGINT and SIGTERM: a Ctrl-C reaches the whole process group, and the node
 still has its last chunk to write. It exits when its input closes: the recorder's close(), or
@@ -59,10 +59,15 @@ def _read_exactly(fd: int, n: int, timeout_s: Optional[float] = None) -> bytes:
     return b''.join(parts) if len(parts) != 1 else parts[0]
 
 
-def _write_all(fd: int, data) -> None:
+def _write_all(fd: int, data, timeout_s: Optional[float] = None) -> None:
+    """All of data to fd; with a timeout, fd must be non-blocking (a stopped reader must not hang us)."""
     view = memoryview(data).cast('B')
     while view:
-        view = view[os.write(fd, view):]
+        try:
+            view = view[os.write(fd, view):]
+        except BlockingIOError:
+            if not select.select([], [fd], [], timeout_s)[1]:
+                raise TimeoutError(f'the chunk not taken within {timeout_s} s') from None
 
 
 def _widen_pipe(fd: int) -> None:
@@ -92,16 +97,18 @@ class CompressorProcess:
                                       stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0,
                                       close_fds=True, env=env)
         _widen_pipe(self._proc.stdin.fileno())
+        os.set_blocking(self._proc.stdin.fileno(), False)    # see _write_all
 
     def compress(self, data) -> Tuple[bytes, int]:
         """(zstd frame, CRC-32 of data); CompressorGone if the helper cannot answer."""
         proc = self._proc
         if proc is None:
             raise CompressorGone('not started')
+        timeout = self.answer_timeout_s
         try:
-            _write_all(proc.stdin.fileno(), _REQUEST.pack(len(data)))
-            _write_all(proc.stdin.fileno(), data)
-            out, timeout = proc.stdout.fileno(), self.answer_timeout_s
+            _write_all(proc.stdin.fileno(), _REQUEST.pack(len(data)), timeout)
+            _write_all(proc.stdin.fileno(), data, timeout)
+            out = proc.stdout.fileno()
             crc, size = _ANSWER.unpack(_read_exactly(out, _ANSWER.size, timeout))
             if size > 2 * len(data) + 1024:
                 raise ValueError(f'answer of {size} bytes for {len(data)}')
