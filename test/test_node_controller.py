@@ -25,8 +25,9 @@ def test_controller_answers_every_state_and_the_sim_applies_its_commands(start_i
     commands = probe.collect('/pantograph/actuator_force', WrenchStamped, depth=5000)
     joints = probe.collect('/pantograph/joint_states', JointState, depth=5000)
     diags = probe.collect('/diagnostics', DiagnosticArray, depth=10)
-    wait_until(lambda: sim.poll() is None and controller.poll() is None and len(commands) > 200, 25,
-               'commands from the controller')
+    # both streams: on a loaded machine this process may match one topic's publisher well after the other's
+    wait_until(lambda: sim.poll() is None and controller.poll() is None and len(commands) > 200 and len(forces) > 50,
+               25, 'commands from the controller and contact forces from the sim')
 
     # every command carries the stamp of a published state (the rule lockstep relies on)
     force_stamps = {stamp_ns(m.header) for m in forces}

@@ -93,10 +93,12 @@ def test_the_helper_ignores_the_signals_of_a_ctrl_c(tmp_path):
 def test_a_killed_helper_costs_no_message(tmp_path):
     path = tmp_path / 'killed.mcap'
     rec, pid = _recording_with_helper(path)
+    assert rec.compression_site == f'helper process {pid}'
     os.kill(pid, signal.SIGKILL)
     _write(rec, 300, 300)        # chunks after the kill: compressed in the writer thread
     rec.close()
     assert rec.compressor_failure is not None and str(pid) in rec.compressor_failure
+    assert rec.compression_site.startswith('writer thread (the helper process failed: ')
     assert rec.compressor_pid is None
     report = scan(str(path))
     assert report.complete and not report.damage
@@ -104,9 +106,12 @@ def test_a_killed_helper_costs_no_message(tmp_path):
 
 
 def test_no_helper_without_zstd_or_without_the_option(tmp_path):
-    for name, options in (('lz4', dict(compression='lz4')), ('off', dict(compressor_process=False)),
-                          ('inline', dict(background=False))):
+    assert _recorder(tmp_path / 'fresh.mcap').compression_site == 'helper process (started with the first chunk)'
+    for name, options, site in (('lz4', dict(compression='lz4'), 'writer thread'),
+                                ('off', dict(compressor_process=False), 'writer thread'),
+                                ('inline', dict(background=False), 'caller')):
         rec = _recorder(tmp_path / f'{name}.mcap', **options)
+        assert rec.compression_site == site, name
         _write(rec, 0, 300)
         rec.flush()
         assert rec.compressor_pid is None, name

@@ -131,4 +131,4 @@ class RunRecording:
             return {'recording': 'off' if not self.files else 'closed', 'recording_file': self.files[-1]
                     if self.files else '-'}
         return {'recording': 'on', 'recording_file': str(rec.path), 'recording_messages': rec.messages_written,
-                'recording_bytes': rec.bytes_written}
+                'recording_bytes': rec.bytes_written, 'recording_compression': rec.compression_site}

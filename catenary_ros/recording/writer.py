@@ -204,6 +204,17 @@ class McapRecorder:
         return self._closed
 
     @property
+    def compression_site(self) -> str:
+        """Where the chunks are compressed, for diagnostics."""
+        if self._compressor is not None:
+            return f'helper process {self._compressor.pid}'
+        if self._use_compressor:
+            return 'helper process (started with the first chunk)'
+        if self.compressor_failure is not None:
+            return f'writer thread (the helper process failed: {self.compressor_failure})'
+        return 'writer thread' if self._worker is not None else 'caller'
+
+    @property
     def compressor_pid(self) -> Optional[int]:
         """The helper process compressing the chunks (compressor.py), if one is running."""
         return self._compressor.pid if self._compressor is not None else None
