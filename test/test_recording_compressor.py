@@ -191,3 +191,29 @@ def test_a_stopped_helper_does_not_hang_the_writer_on_a_chunk_larger_than_the_pi
     assert not thread.is_alive(), 'compress() blocked on a helper that takes nothing'
     assert outcome and 'not taken within 0.3 s' in outcome[0]
     assert _gone(pid) and helper.pid is None
+
+
+def _rss_mb(pid: int) -> float:
+    with open(f'/proc/{pid}/status') as status:
+        return next(int(line.split()[1]) for line in status if line.startswith('VmRSS:')) / 1024.0
+
+
+def test_the_helper_keeps_its_memory_over_many_chunks():
+    """With glibc's defaults the helper's heap kept the freed ~1 MB request and answer buffers: its RSS grew
+    ~10 MB per 300 chunks (15.5 -> 39 MB over 1,500, i.e. ~12 minutes of recording). It sets the node's
+    mallopt() values (nodes/heap.py) itself and stays flat."""
+    rng = np.random.default_rng(3)
+    pool = [rng.normal(size=140_000).round(2).tobytes() for _ in range(8)]      # ~1.1 MB, compressible
+    helper = CompressorProcess()
+    helper.start()
+    try:
+        sizes = rng.uniform(0.5, 1.0, 400)
+        for k, share in enumerate(sizes):
+            data = pool[k % len(pool)]
+            helper.compress(data[:int(len(data) * share)])
+            if k == 49:
+                warm = _rss_mb(helper.pid)
+        grown = _rss_mb(helper.pid) - warm
+    finally:
+        helper.close()
+    assert grown < 4.0, f'helper RSS grew {grown:.1f} MB over 350 chunks'

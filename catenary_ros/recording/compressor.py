@@ -137,6 +137,8 @@ class CompressorProcess:
 def serve(level: int, stdin_fd: int = 0, stdout_fd: int = 1) -> int:
     """The helper's loop: answer requests until the input closes."""
     import zstandard
+    from catenary_ros.nodes.heap import limit_heap_fragmentation
+    limit_heap_fragmentation()    # its ~1 MB buffers go back to the system when freed, as in the node
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, signal.SIG_IGN)
     try:
