@@ -188,3 +188,12 @@ class SpinningNode:
         self.executor.shutdown()
         self.node.destroy_node()
         self.context.try_shutdown()
+
+
+def process_ended(pid: int) -> bool:
+    """The process has exited (a zombie nobody reaps counts as exited)."""
+    try:
+        with open(f'/proc/{pid}/status') as status:
+            return any(line.startswith('State:') and 'Z' in line.split()[1] for line in status)
+    except FileNotFoundError:
+        return True

@@ -20,15 +20,7 @@ from mcap.reader import make_reader  # noqa: E402
 from catenary_ros.recording.compressor import CompressorProcess  # noqa: E402
 from catenary_ros.recording.scan import scan  # noqa: E402
 from catenary_ros.recording.writer import McapRecorder, RecorderOptions  # noqa: E402
-
-
-def _gone(pid: int) -> bool:
-    """The process has ended (a zombie nobody reaps counts as ended)."""
-    try:
-        with open(f'/proc/{pid}/status') as status:
-            return any(line.startswith('State:') and 'Z' in line.split()[1] for line in status)
-    except FileNotFoundError:
-        return True
+from recording_samples import process_ended  # noqa: E402
 
 
 def _recorder(path, **options):
@@ -87,7 +79,7 @@ def test_the_helper_ignores_the_signals_of_a_ctrl_c(tmp_path):
     assert rec.compressor_pid == pid and rec.compressor_failure is None
     rec.close()
     assert _messages(path) == 600
-    assert _gone(pid)
+    assert process_ended(pid)
 
 
 def test_a_killed_helper_costs_no_message(tmp_path):
@@ -135,10 +127,10 @@ def test_the_helper_ends_with_its_process_even_killed(tmp_path, wait_until):
                             cwd=os.path.dirname(__file__))
     try:
         pid = int(proc.stdout.readline())
-        assert not _gone(pid)
+        assert not process_ended(pid)
         proc.kill()
         proc.wait(10)
-        wait_until(lambda: _gone(pid), 10, f'the helper {pid} to exit after its recorder process was killed')
+        wait_until(lambda: process_ended(pid), 10, f'the helper {pid} to exit after its recorder process was killed')
     finally:
         proc.kill()
         proc.wait()
@@ -156,7 +148,7 @@ def test_a_hung_helper_is_given_up_on_and_costs_no_message(tmp_path, monkeypatch
     _write(rec, 300, 300)
     rec.close()
     assert rec.compressor_failure is not None and 'no answer within 0.3 s' in rec.compressor_failure
-    assert _gone(pid)
+    assert process_ended(pid)
     assert _messages(path) == rec.messages_written == 600
 
 
@@ -190,7 +182,7 @@ def test_a_stopped_helper_does_not_hang_the_writer_on_a_chunk_larger_than_the_pi
     thread.join(20)
     assert not thread.is_alive(), 'compress() blocked on a helper that takes nothing'
     assert outcome and 'not taken within 0.3 s' in outcome[0]
-    assert _gone(pid) and helper.pid is None
+    assert process_ended(pid) and helper.pid is None
 
 
 def _rss_mb(pid: int) -> float:

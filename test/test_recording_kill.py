@@ -17,7 +17,7 @@ from catenary_ros.recording.loader import inspect_recording, load_recording  # n
 from catenary_ros.recording.recover import recover  # noqa: E402
 from catenary_ros.recording.scan import scan  # noqa: E402
 from catenary_ros.recording.writer import RecorderOptions  # noqa: E402
-from recording_samples import SpinningNode  # noqa: E402
+from recording_samples import SpinningNode, process_ended  # noqa: E402
 
 FLUSH_INTERVAL_S = RecorderOptions().flush_interval_s
 SLACK_S = 0.3      # writer thread poll period + scheduling on a busy 2-core machine
@@ -53,14 +53,6 @@ def _compressor_helpers_of(pid: int) -> list:
         if ppid == pid and b'catenary_ros.recording.compressor' in cmdline:
             helpers.append(int(entry.name))
     return helpers
-
-
-def _ended(pid: int) -> bool:
-    try:
-        state = next(line for line in Path(f'/proc/{pid}/status').read_text().splitlines() if line.startswith('State:'))
-    except (OSError, StopIteration):
-        return True
-    return 'Z' in state.split()[1]     # a zombie nobody reaps has ended too
 
 
 def test_sigterm_leaves_a_complete_indexed_file(tmp_path, start_installed, wait_until):
@@ -112,7 +104,7 @@ def test_sigkill_loses_at_most_the_open_chunk_and_recovers(tmp_path, start_insta
         watcher.close()
     assert code == -signal.SIGKILL
     assert len(helpers) == 1, 'the recording node compresses its chunks in one helper process'
-    wait_until(lambda: _ended(helpers[0]), 10, 'the compressor helper to end with its SIGKILLed node')
+    wait_until(lambda: process_ended(helpers[0]), 10, 'the compressor helper to end with its SIGKILLed node')
     damaged = scan(path)
     assert not damaged.complete
     out = tmp_path / 'recovered.mcap'

@@ -33,6 +33,7 @@ from mcap.opcode import Opcode
 from mcap.records import Chunk, ChunkIndex, MessageIndex
 from mcap.writer import CompressionType, IndexType, Writer
 
+from .compressor import ZSTD_LEVEL
 from .open_chunk import OpenChunk
 
 
@@ -78,8 +79,6 @@ class _ChunkIndexRecords:
         self._file.close()
 
 
-#: zstandard.compress()'s default level, which mcap's Writer uses
-ZSTD_LEVEL = 3
 #: the Writer's private fields _finalize_chunk uses, besides the chunk builder and statistics
 _FINALIZE_STATE = ('compression', 'enable_crcs', 'stream', 'record_builder', 'index_types',
                    'chunk_indices', 'flush')
@@ -159,7 +158,7 @@ class BatchWriter(Writer):
 
     def compress_here(self, data: bytes) -> Tuple[bytes, int]:
         """(zstd frame, CRC-32) of a chunk's records, in the calling thread."""
-        return self._zstd.compress(data), zlib.crc32(data) if self._Writer__enable_crcs else 0
+        return self._zstd.compress(data), zlib.crc32(data)
 
     def _finalize_chunk(self) -> None:
         """mcap 1.6's Writer.__finalize_chunk, step for step, with the file's one zstd compressor."""

@@ -35,6 +35,8 @@ import sys
 import zlib
 from typing import Optional, Tuple
 
+#: zstandard.compress()'s default level, which mcap's Writer uses
+ZSTD_LEVEL = 3
 _REQUEST = struct.Struct('<Q')
 _ANSWER = struct.Struct('<IQ')
 _F_SETPIPE_SZ = 1031          # Linux; a 1 MiB pipe takes a chunk in one write()
@@ -80,7 +82,7 @@ def _widen_pipe(fd: int) -> None:
 class CompressorProcess:
     """One helper process, used by one writer thread (not thread-safe)."""
 
-    def __init__(self, level: int = 3, answer_timeout_s: float = 2.0):
+    def __init__(self, level: int = ZSTD_LEVEL, answer_timeout_s: float = 2.0):
         self.level = int(level)
         self.answer_timeout_s = float(answer_timeout_s)
         self._proc: Optional[subprocess.Popen] = None
@@ -159,4 +161,4 @@ def serve(level: int, stdin_fd: int = 0, stdout_fd: int = 1) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(serve(int(sys.argv[1]) if len(sys.argv) > 1 else 3))
+    sys.exit(serve(int(sys.argv[1]) if len(sys.argv) > 1 else ZSTD_LEVEL))
