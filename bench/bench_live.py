@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import random
 import signal
 import struct
 import subprocess
@@ -199,6 +200,10 @@ class CommandProbe:
         return False
 
     def _send_loop(self) -> None:
+        # Intervals drawn uniformly from 0.5-1.5 periods, not a fixed period: a fixed 20 ms is 10 of the sim's
+        # 2 ms ticks, so every command would arrive at the same phase of the tick for a whole run and the run
+        # would measure the latency of that one phase (it moved p50 by ~0.3 ms from run to run).
+        intervals = random.Random(0)
         next_at = time.monotonic()
         while not self._stop.is_set():
             self._seq += 1
@@ -212,7 +217,7 @@ class CommandProbe:
                 if self._counting:
                     self.sent += 1
             self.pub.publish(msg)
-            next_at += self.period_s
+            next_at += self.period_s * (0.5 + intervals.random())
             self._stop.wait(max(0.0, next_at - time.monotonic()))
 
     def _expire(self, now_ns: int) -> None:
@@ -349,9 +354,11 @@ def _recording_size(workdir: Path) -> int:
 
 
 def live_run(seconds: float, tick_period_s: float = 0.002, probe: bool = True, record: bool = True,
-             rss_every_s: float = 5.0, warm_s: float = 60.0, jitter_reference: bool = True, progress=None) -> dict:
-    """One real-time run of `seconds` wall seconds (after start-up); see the module docstring."""
-    params = dict(LIVE_PARAMS, record=record, tick_period_s=tick_period_s)
+             rss_every_s: float = 5.0, warm_s: float = 60.0, jitter_reference: bool = True, progress=None,
+             sim_params: Optional[dict] = None) -> dict:
+    """One real-time run of `seconds` wall seconds (after start-up); see the module docstring. `sim_params`: more
+    parameters of the sim (e.g. bench_realtime.py's thread_priority)."""
+    params = dict(LIVE_PARAMS, record=record, tick_period_s=tick_period_s, **(sim_params or {}))
     prb = CommandProbe() if probe else None
     with tempfile.TemporaryDirectory(prefix='bench_live_') as tmp:
         workdir = Path(tmp)

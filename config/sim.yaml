@@ -24,3 +24,7 @@
     lockstep_timeout_s: 1.0
     lockstep_start_timeout_s: 30.0
     control_period_steps: 1
+    # Real-time settings of the loop thread (hardware-in-the-loop on a tuned machine; docs/node.md):
+    thread_priority: 0             # 1-99: SCHED_FIFO at that priority (needs CAP_SYS_NICE / rtprio); 0 = normal
+    cpu_affinity: ''               # CPU list for the loop thread, e.g. '3' or '2-3'; '' = every CPU
+    lock_memory: false             # mlockall: keep the process's memory in RAM

@@ -17,7 +17,7 @@ from catenary_ros.recording.loader import inspect_recording, load_recording  # n
 from catenary_ros.recording.recover import recover  # noqa: E402
 from catenary_ros.recording.scan import scan  # noqa: E402
 from catenary_ros.recording.writer import RecorderOptions  # noqa: E402
-from recording_samples import SpinningNode, process_ended  # noqa: E402
+from recording_samples import SpinningNode, compressor_helpers_of, process_ended  # noqa: E402
 
 FLUSH_INTERVAL_S = RecorderOptions().flush_interval_s
 SLACK_S = 0.3      # writer thread poll period + scheduling on a busy 2-core machine
@@ -36,23 +36,6 @@ def _recording_with_chunks(record_dir, chunks, wait_until, proc):
         files = glob.glob(str(Path(record_dir) / '*.mcap'))
         return files and scan(files[0]).chunks_ok >= chunks and files[0]
     return wait_until(ready, 15, f'a recording with {chunks} complete chunks')
-
-
-def _compressor_helpers_of(pid: int) -> list:
-    """Pids of the recorder's compressor processes (catenary_ros.recording.compressor) whose parent is `pid`."""
-    helpers = []
-    for entry in Path('/proc').iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            cmdline = (entry / 'cmdline').read_bytes()
-            ppid = next(int(line.split()[1]) for line in (entry / 'status').read_text().splitlines()
-                        if line.startswith('PPid:'))
-        except (OSError, StopIteration):
-            continue
-        if ppid == pid and b'catenary_ros.recording.compressor' in cmdline:
-            helpers.append(int(entry.name))
-    return helpers
 
 
 def test_sigterm_leaves_a_complete_indexed_file(tmp_path, start_installed, wait_until):
@@ -96,7 +79,7 @@ def test_sigkill_loses_at_most_the_open_chunk_and_recovers(tmp_path, start_insta
         proc = _start_sim(start_installed, record_dir)
         path = _recording_with_chunks(record_dir, 3, wait_until, proc)
         wait_until(lambda: watcher.latest_ns is not None, 10, '/clock from the sim')
-        helpers = _compressor_helpers_of(proc.popen.pid)
+        helpers = compressor_helpers_of(proc.popen.pid)
         proc.popen.send_signal(signal.SIGKILL)
         code, _, _ = proc.wait(timeout_s=10)
         reached_ns = watcher.latest_ns      # sim time the node had published at the kill

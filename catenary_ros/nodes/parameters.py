@@ -35,6 +35,8 @@ class ParamSpec:
     low_exclusive: bool = False  # the value must be > low (ROS ranges are inclusive; checked here)
     choices: Optional[Sequence[str]] = None
     unit: str = ''
+    #: a string that may also come as an integer: ROS reads `cpu_affinity:=3` as one (declared with dynamic typing)
+    integer_as_text: bool = False
 
     def check(self, value: Any) -> Optional[str]:
         """None if `value` is acceptable, else the reason (without the parameter name)."""
@@ -53,6 +55,8 @@ class ParamSpec:
             if not isinstance(value, bool):
                 return f'must be true or false, got {value!r}'
         elif self.type is str:
+            if self.integer_as_text and isinstance(value, int) and not isinstance(value, bool):
+                value = str(value)
             if not isinstance(value, str):
                 return f'must be a string, got {value!r}'
         if self.choices is not None and value not in self.choices:
@@ -167,6 +171,18 @@ SIM_PARAMETERS = spec_table([
     ParamSpec('control_period_steps', int, 1,
               'Lockstep: control period in physics steps (the sim waits for a command every this many steps).',
               applies=ON_RESET, low=1, high=100000),
+    ParamSpec('thread_priority', int, 0,
+              "Real-time priority of the node's loop thread: 1-99 = SCHED_FIFO at that priority (needs "
+              'CAP_SYS_NICE or an rtprio limit; refused with the reason otherwise), 0 = the normal scheduler. '
+              'Only the loop thread: DDS threads and the recorder keep the normal scheduler.',
+              low=0, high=99),
+    ParamSpec('cpu_affinity', str, '',
+              "CPUs the node's loop thread runs on, as a Linux CPU list (2-3 or 2,3, as taskset -c and "
+              'isolcpus= take it); empty = every CPU of the process. The other threads keep every CPU.',
+              integer_as_text=True),
+    ParamSpec('lock_memory', bool, False,
+              "Lock the process's memory in RAM (mlockall of current and future pages: no page faults to disk "
+              'in the loop; the resident size grows to everything mapped, see docs/node.md).'),
 ])
 
 
@@ -214,7 +230,7 @@ def _descriptor(spec: ParamSpec):
              int: ParameterType.PARAMETER_INTEGER, bool: ParameterType.PARAMETER_BOOL}[spec.type]
     when = 'live' if spec.applies == LIVE else 'takes effect at the next reset'
     text = spec.description + (f' [{spec.unit}]' if spec.unit else '') + f' ({when})'
-    desc = ParameterDescriptor(name=spec.name, type=ptype, description=text)
+    desc = ParameterDescriptor(name=spec.name, type=ptype, description=text, dynamic_typing=spec.integer_as_text)
     if spec.choices is not None:
         desc.additional_constraints = 'one of: ' + ', '.join(spec.choices)
     if spec.type is float and (spec.low is not None or spec.high is not None):

@@ -8,6 +8,7 @@ step for the controller's answer (lockstep.py). Topics, parameters and timing ar
 """
 from __future__ import annotations
 
+import contextlib
 import gc
 import json
 import math
@@ -38,6 +39,7 @@ from catenary_ros.nodes.loop_stats import LoopStats
 from catenary_ros.nodes.pacing import Pacer, RtfMeter
 from catenary_ros.nodes.parameters import (LIVE, SIM_PARAMETERS, ParameterError, check_values, declare,
                                            default_model_config_path, publish_every_steps)
+from catenary_ros.nodes.realtime import LoopThreadScheduling, RealtimeError, cpu_list_text
 from catenary_ros.nodes.recording_session import RecordingError, RunRecording
 from catenary_ros.nodes.signals import stop_on_sigint_without_keyboard_interrupt
 from catenary_ros.nodes.step_loop import StepLoop, StepLoopGroup, taken_by_the_loop
@@ -92,6 +94,13 @@ class SimNode(Node):
             raise StartupError(str(exc)) from None
         self.p = p
         self._pending_cfg = None        # a config_file accepted at runtime, used at the next reset
+        # Before the model is built and the recording started: a setting the OS refuses stops the start at once,
+        # with nothing to clean up (realtime.py; this is the thread that runs the loop).
+        self._realtime = LoopThreadScheduling()
+        try:
+            self._realtime.apply(p['thread_priority'], p['cpu_affinity'], p['lock_memory'])
+        except RealtimeError as exc:
+            raise StartupError(str(exc)) from None
 
         self._cfg = None
         self.sim = None
@@ -129,6 +138,8 @@ class SimNode(Node):
         self.get_logger().info(
             f'{cfg.name}: {self.sim.speed_kmh:g} km/h, dt {self.sim.dt:g} s, run_mode {p["run_mode"]}, '
             f'real_time_factor {p["real_time_factor"]:g}, pantograph(s) {names}, lockstep {p["lockstep"]}'
+            + (', loop thread {loop_thread_scheduling} on CPUs {loop_thread_cpus}, memory locked {memory_locked}'.format(
+                **self._realtime.describe()) if self._realtime.changed else '')
             + (f', recording to {self._recording.recorder.path}' if self._recording and self._recording.active
                else ', not recording'))
         for warning in cfg.warnings:
@@ -259,7 +270,8 @@ class SimNode(Node):
             return
         self._recording = RunRecording(self.p['record_dir'], self._channels(), self.get_logger())
         try:
-            self._recording.start(self._cfg, self.sim.speed_kmh, self.p)
+            with self._realtime.unpinned():     # the writer thread and its helper process: not on the loop's CPUs
+                self._recording.start(self._cfg, self.sim.speed_kmh, self.p)
         except RecordingError as exc:
             self._recording = None
             raise StartupError(str(exc)) from None
@@ -608,10 +620,31 @@ class SimNode(Node):
                 self._candidate_cfg = _load_config(values['config_file'])
             except StartupError as exc:
                 reason = f'config_file: {exc}'
+        if reason is None:
+            reason = self._change_realtime(values)
         if reason is not None:
             self.get_logger().warning(f'parameter change refused: {reason}')
             return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
+
+    def _change_realtime(self, values: dict) -> Optional[str]:
+        """Apply the real-time parameters among `values` now (only trying tells whether the OS permits them: this
+        callback runs in the loop thread, which they are for); on a refusal the ones applied here are undone and
+        the reason is returned."""
+        rt = self._realtime
+        before = (rt.priority, cpu_list_text(rt.cpus), rt.memory_locked)
+        try:
+            if 'cpu_affinity' in values:
+                rt.set_cpus(values['cpu_affinity'])
+            if 'lock_memory' in values:
+                rt.set_memory_lock(values['lock_memory'])
+            if 'thread_priority' in values:
+                rt.set_priority(values['thread_priority'])
+        except RealtimeError as exc:
+            with contextlib.suppress(RealtimeError):
+                rt.apply(*before)
+            return str(exc)
+        return None
 
     def _apply_parameters(self, params) -> None:
         now = self._now_s()
@@ -704,6 +737,7 @@ class SimNode(Node):
             for key in ('p50_ms', 'p99_ms', 'max_ms'):
                 loop[f'{kind}_{key}'] = timing[kind][key]
         loop['deadline_misses'] = timing['deadline_misses']
+        loop.update(self._realtime.describe())
         rec_stats = self._recording.stats() if self._recording is not None else {'recording': 'off'}
         loop.update(rec_stats)
         statuses = [diag.loop_status(self.get_name(), loop, overloaded=overloaded,
@@ -753,6 +787,7 @@ class SimNode(Node):
             'publish_every_steps': self._publish_every,
             'max_rss_mb': peak_rss_mb(),
         }
+        figures.update(self._realtime.describe())
         figures.update(self._loop_stats.as_dict())
         figures['recording'] = self._recording.stats() if self._recording is not None else {'recording': 'off'}
         if self._recording is not None:
