@@ -201,8 +201,8 @@ class CommandProbe:
 
     def _send_loop(self) -> None:
         # Intervals drawn uniformly from 0.5-1.5 periods, not a fixed period: a fixed 20 ms is 10 of the sim's
-        # 2 ms ticks, so every command would arrive at the same phase of the tick for a whole run and the run
-        # would measure the latency of that one phase (it moved p50 by ~0.3 ms from run to run).
+        # 2 ms ticks, so every command would arrive at about the same phase of the tick for a whole run, and the
+        # run would measure the latency of that one phase.
         intervals = random.Random(0)
         next_at = time.monotonic()
         while not self._stop.is_set():
