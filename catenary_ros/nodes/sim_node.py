@@ -634,12 +634,12 @@ class SimNode(Node):
         rt = self._realtime
         before = (rt.priority, cpu_list_text(rt.cpus), rt.memory_locked)
         try:
+            if 'thread_priority' in values:
+                rt.set_priority(values['thread_priority'])
             if 'cpu_affinity' in values:
                 rt.set_cpus(values['cpu_affinity'])
             if 'lock_memory' in values:
                 rt.set_memory_lock(values['lock_memory'])
-            if 'thread_priority' in values:
-                rt.set_priority(values['thread_priority'])
         except RealtimeError as exc:
             with contextlib.suppress(RealtimeError):
                 rt.apply(*before)
