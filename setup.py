@@ -15,7 +15,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         (SHARE, ['package.xml']),
         (SHARE + '/launch', glob('launch/*.launch.py')),
-        (SHARE + '/config', sorted(glob('config/*.yaml') + glob('config/*.json'))),
+        (SHARE + '/config', sorted(glob('config/*.yaml') + glob('config/*.json') + glob('config/*.xml'))),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -311,12 +311,13 @@ def jitter_result(proc: subprocess.Popen, timeout_s: float = 60.0) -> Optional[d
         return None
 
 
-def _start_sim(params: dict, workdir: Path) -> tuple[subprocess.Popen, Path, Path]:
+def _start_sim(params: dict, workdir: Path, env: Optional[dict] = None) -> tuple[subprocess.Popen, Path, Path]:
     stats = workdir / 'stats.json'
     log = workdir / 'sim.log'
     argv = command('sim') + ros_args(record_dir=str(workdir / 'recordings'), stats_file=str(stats), **params)
     out = open(log, 'w')
-    proc = subprocess.Popen(argv, env=ros_environment(), cwd=workdir, stdout=out, stderr=subprocess.STDOUT,
+    proc = subprocess.Popen(argv, env=dict(ros_environment(), **(env or {})), cwd=workdir, stdout=out,
+                            stderr=subprocess.STDOUT,
                             stdin=subprocess.DEVNULL, start_new_session=True)
     out.close()
     return proc, stats, log
@@ -355,14 +356,14 @@ def _recording_size(workdir: Path) -> int:
 
 def live_run(seconds: float, tick_period_s: float = 0.002, probe: bool = True, record: bool = True,
              rss_every_s: float = 5.0, warm_s: float = 60.0, jitter_reference: bool = True, progress=None,
-             sim_params: Optional[dict] = None) -> dict:
-    """One real-time run of `seconds` wall seconds (after start-up); see the module docstring. `sim_params`: more
-    parameters of the sim (e.g. bench_realtime.py's thread_priority)."""
+             sim_params: Optional[dict] = None, sim_env: Optional[dict] = None) -> dict:
+    """One real-time run of `seconds` wall seconds (after start-up); see the module docstring. `sim_params`, `sim_env`:
+    more parameters and environment variables of the sim only (e.g. bench_realtime.py's thread_priority)."""
     params = dict(LIVE_PARAMS, record=record, tick_period_s=tick_period_s, **(sim_params or {}))
     prb = CommandProbe() if probe else None
     with tempfile.TemporaryDirectory(prefix='bench_live_') as tmp:
         workdir = Path(tmp)
-        proc, stats_path, log = _start_sim(params, workdir)
+        proc, stats_path, log = _start_sim(params, workdir, sim_env)
         rss = []
         jitter = None
         try:

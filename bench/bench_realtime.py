@@ -40,6 +40,9 @@ def main(argv=None) -> int:
     ap.add_argument('--priority', type=int, default=50, help='thread_priority of the runs with settings')
     ap.add_argument('--cpus', default='', help='cpu_affinity of the runs with settings (default: none)')
     ap.add_argument('--lock-memory', action='store_true', help='lock_memory in the runs with settings')
+    ap.add_argument('--dds-profile', type=Path,
+                    help='Fast DDS profile of the sim in the runs with settings (FASTRTPS_DEFAULT_PROFILES_FILE), '
+                         'e.g. config/fastdds_realtime.xml')
     ap.add_argument('--probe', action='store_true', help='with the command probe (command-to-effect latency)')
     ap.add_argument('--no-record', action='store_true')
     ap.add_argument('--json', type=Path)
@@ -49,22 +52,24 @@ def main(argv=None) -> int:
         settings['cpu_affinity'] = a.cpus
     if a.lock_memory:
         settings['lock_memory'] = True
+    env = {'FASTRTPS_DEFAULT_PROFILES_FILE': str(a.dds_profile.resolve())} if a.dds_profile else {}
     runs = []
     for pair in range(a.pairs):
-        for label, params in (('defaults', {}), ('settings', settings)):
-            run = live_run(a.seconds, probe=a.probe, record=not a.no_record, warm_s=float('inf'), sim_params=params)
+        for label, params, sim_env in (('defaults', {}, {}), ('settings', settings, env)):
+            run = live_run(a.seconds, probe=a.probe, record=not a.no_record, warm_s=float('inf'), sim_params=params,
+                           sim_env=sim_env)
             runs.append({'pair': pair, 'label': label, **summary(run)})
             print(json.dumps(runs[-1]), file=sys.stderr, flush=True)
     columns = ['tick_p50_ms', 'tick_p99_ms', 'tick_p999_ms', 'step_p99_ms', 'deadline_misses', 'sim_cpu_pct',
                'machine_p99_ms', 'machine_missed_periods'] + (['cmd_p99_ms'] if a.probe else [])
     print(f'live loop, 1 kHz, recording {"off" if a.no_record else "on"}, {a.seconds:g} s per run; settings: '
-          + ', '.join(f'{k} {v!r}' for k, v in settings.items()))
+          + ', '.join(f'{k} {v!r}' for k, v in settings.items()) + (f', DDS profile {a.dds_profile}' if env else ''))
     print(f'{"run":<10} {"loop thread":<22} ' + ' '.join(f'{c:>12}' for c in columns))
     for r in runs:
         cells = ' '.join(f'{r[c]:>12.4g}' if isinstance(r[c], (int, float)) else f'{str(r[c]):>12}' for c in columns)
         print(f'{r["label"]:<10} {r["loop_thread"]:<22} {cells}')
     if a.json:
-        a.json.write_text(json.dumps({'seconds': a.seconds, 'settings': settings, 'probe': a.probe,
+        a.json.write_text(json.dumps({'seconds': a.seconds, 'settings': settings, 'sim_env': env, 'probe': a.probe,
                                       'record': not a.no_record, 'runs': runs}, indent=2))
     return 0
 

@@ -320,3 +320,59 @@ def test_a_refused_setting_in_an_atomic_change_undoes_the_others_of_that_change(
     assert not result.successful and "cpu_affinity '4096'" in result.reason
     assert after_policy == os.SCHED_OTHER and described['loop_thread_scheduling'] == 'SCHED_OTHER'
     assert good.successful and applied == os.SCHED_FIFO
+
+
+@linux_only
+def test_sim_refuses_to_start_with_a_priority_it_may_not_have(installed_prefix, ros_env, tmp_path):
+    """Without CAP_SYS_NICE (dropped with setpriv) and with an rtprio limit of 0, thread_priority is refused."""
+    import resource
+    import shutil
+    setpriv = shutil.which('setpriv')
+    if setpriv is None or os.geteuid() != 0:
+        pytest.skip('needs root and setpriv to start the sim without CAP_SYS_NICE')
+    if resource.getrlimit(resource.RLIMIT_RTPRIO)[0] >= 20:
+        pytest.skip('the rtprio limit would permit it anyway')
+    sim = installed_prefix / 'lib' / 'catenary_ros' / 'sim'
+    out = subprocess.run([setpriv, '--bounding-set=-sys_nice', '--inh-caps=-sys_nice', str(sim),
+                          '--ros-args', '-p', 'record:=false', '-p', 'thread_priority:=20'],
+                         env=ros_env, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2, out.stderr[-2000:]
+    assert 'thread_priority 20: SCHED_FIFO not permitted' in out.stderr and 'CAP_SYS_NICE' in out.stderr
+    assert 'Traceback' not in out.stderr + out.stdout
+
+
+@linux_only
+def test_the_fastdds_realtime_profile_puts_the_reception_threads_above_the_loop(start_installed, installed_prefix,
+                                                                               wait_until):
+    """config/fastdds_realtime.xml, installed: the sim's DDS reception threads at SCHED_FIFO 85, its loop at the
+    thread_priority given, its other DDS threads as they were, and DDS still delivering its messages."""
+    pytest.importorskip('rclpy')
+    if not fifo_permitted():
+        pytest.skip('SCHED_FIFO not permitted here')
+    import re
+    from geometry_msgs.msg import WrenchStamped
+    from node_harness import Probe, ros_args
+
+    profile = installed_prefix / 'share' / 'catenary_ros' / 'config' / 'fastdds_realtime.xml'
+    assert profile.is_file(), 'config/fastdds_realtime.xml is installed'
+    sim = start_installed('sim', *ros_args(run_mode='continuous', record=False, thread_priority=20),
+                          env={'FASTRTPS_DEFAULT_PROFILES_FILE': str(profile)})
+    probe = Probe()
+    try:
+        forces = probe.collect('/contact/force', WrenchStamped)
+
+        def received():
+            assert sim.poll() is None, sim.stderr()[-3000:]
+            return len(forces) >= 20
+        wait_until(received, 30, 'contact forces through the profile\'s transports')
+        pid = sim.pid
+        names = {tid: Path(f'/proc/{pid}/task/{tid}/comm').read_text().strip() for tid in _task_ids(pid)}
+        reception = [tid for tid, name in names.items() if re.fullmatch(r'dds\.(udp|shm)\.\d+', name)]
+        events = [tid for tid, name in names.items() if name.startswith('dds.ev')]
+        assert len(reception) >= 2 and events, names
+        assert {(policy(t), os.sched_getparam(t).sched_priority) for t in reception} == {(os.SCHED_FIFO, 85)}
+        assert all(policy(t) == os.SCHED_OTHER for t in events)
+        assert (policy(pid), os.sched_getparam(pid).sched_priority) == (os.SCHED_FIFO, 20)
+    finally:
+        probe.close()
+    assert sim.stop()[0] == 0
