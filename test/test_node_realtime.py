@@ -56,11 +56,6 @@ def policy(tid: int = 0) -> int:
     return os.sched_getscheduler(tid) & ~os.SCHED_RESET_ON_FORK
 
 
-def started_thread_sees(fn):
-    """fn() evaluated in a thread started from the calling thread."""
-    return in_thread(fn)
-
-
 # ------------------------------------------------------------------------------------------------- CPU lists
 def test_cpu_lists_read_as_taskset_writes_them():
     assert parse_cpu_list('3') == {3}
@@ -84,7 +79,7 @@ def test_fifo_is_set_on_the_calling_thread_only_and_not_inherited():
         rt = LoopThreadScheduling()
         rt.set_priority(12)
         mine = (policy(), os.sched_getparam(0).sched_priority)
-        child = started_thread_sees(lambda: (policy(), os.sched_getparam(0).sched_priority))
+        child = in_thread(lambda: (policy(), os.sched_getparam(0).sched_priority))
         described = rt.describe()['loop_thread_scheduling']
         rt.set_priority(0)
         return mine, child, described, policy()
@@ -141,9 +136,9 @@ def test_affinity_pins_the_calling_thread_and_unpinned_starts_threads_on_every_c
         rt = LoopThreadScheduling()
         rt.set_cpus(str(cpu))
         pinned = os.sched_getaffinity(0)
-        inherited = started_thread_sees(lambda: os.sched_getaffinity(0))
+        inherited = in_thread(lambda: os.sched_getaffinity(0))
         with rt.unpinned():
-            released = started_thread_sees(lambda: os.sched_getaffinity(0))
+            released = in_thread(lambda: os.sched_getaffinity(0))
         still = os.sched_getaffinity(0)
         with pytest.raises(RealtimeError, match=r"cpu_affinity '4096': CPU 4096 is not one this process may run on"):
             rt.set_cpus('4096')

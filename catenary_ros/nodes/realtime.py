@@ -28,6 +28,8 @@ MCL_CURRENT = 1
 MCL_FUTURE = 2
 
 MAX_PRIORITY = 99
+#: the Linux scheduling calls this module uses (SCHED_RESET_ON_FORK comes with sched_setscheduler/-affinity)
+_LINUX = hasattr(os, 'SCHED_RESET_ON_FORK') and hasattr(os, 'sched_setaffinity')
 
 
 class RealtimeError(ValueError):
@@ -73,8 +75,7 @@ class LoopThreadScheduling:
     """The calling thread's real-time settings. Create it in the loop thread, and call every method there."""
 
     def __init__(self):
-        self.linux = hasattr(os, 'sched_setscheduler') and hasattr(os, 'SCHED_RESET_ON_FORK')
-        self.process_cpus = frozenset(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else frozenset()
+        self.process_cpus = frozenset(os.sched_getaffinity(0)) if _LINUX else frozenset()
         self.priority = 0
         self.cpus: frozenset[int] = frozenset()      # empty: the process's CPUs
         self.memory_locked = False
@@ -86,7 +87,7 @@ class LoopThreadScheduling:
             raise RealtimeError(f'thread_priority {priority}: must be 0 (normal scheduling) to {MAX_PRIORITY}')
         if priority == self.priority:
             return
-        if not self.linux:
+        if not _LINUX:
             raise RealtimeError(f'thread_priority {priority}: SCHED_FIFO needs Linux')
         try:
             if priority:
@@ -108,7 +109,7 @@ class LoopThreadScheduling:
         cpus = parse_cpu_list(text)
         if cpus == self.cpus:
             return
-        if cpus and not hasattr(os, 'sched_setaffinity'):
+        if cpus and not _LINUX:
             raise RealtimeError(f'cpu_affinity {text!r}: needs Linux')
         unknown = cpus - self.process_cpus
         if unknown:
@@ -124,7 +125,7 @@ class LoopThreadScheduling:
         """mlockall(MCL_CURRENT | MCL_FUTURE) for the whole process (memory is per process), or munlockall()."""
         if lock == self.memory_locked:
             return
-        if not self.linux:
+        if not _LINUX:
             raise RealtimeError('lock_memory true: mlockall() needs Linux')
         failed = _libc_call('mlockall', ctypes.c_int(MCL_CURRENT | MCL_FUTURE)) if lock else _libc_call('munlockall')
         if failed is not None:
@@ -135,11 +136,23 @@ class LoopThreadScheduling:
             raise RealtimeError(f'lock_memory {str(lock).lower()}: {why}')
         self.memory_locked = lock
 
-    def apply(self, priority: int, cpu_affinity: str, lock_memory: bool) -> None:
-        """All three (start-up); the first that fails raises."""
-        self.set_cpus(cpu_affinity)
-        self.set_memory_lock(lock_memory)
-        self.set_priority(priority)
+    def change(self, priority: Optional[int] = None, cpu_affinity=None, lock_memory: Optional[bool] = None) -> None:
+        """The given settings (None: keep), all or nothing: if one is refused, those applied before it are undone
+        and its RealtimeError raised."""
+        before = (self.priority, cpu_list_text(self.cpus), self.memory_locked)
+        try:
+            if priority is not None:
+                self.set_priority(priority)
+            if cpu_affinity is not None:
+                self.set_cpus(cpu_affinity)
+            if lock_memory is not None:
+                self.set_memory_lock(lock_memory)
+        except RealtimeError:
+            with contextlib.suppress(RealtimeError):
+                self.set_priority(before[0])
+                self.set_cpus(before[1])
+                self.set_memory_lock(before[2])
+            raise
 
     # -- for the node ----------------------------------------------------------------------------------------
     @contextlib.contextmanager

@@ -8,7 +8,6 @@ step for the controller's answer (lockstep.py). Topics, parameters and timing ar
 """
 from __future__ import annotations
 
-import contextlib
 import gc
 import json
 import math
@@ -39,7 +38,7 @@ from catenary_ros.nodes.loop_stats import LoopStats
 from catenary_ros.nodes.pacing import Pacer, RtfMeter
 from catenary_ros.nodes.parameters import (LIVE, SIM_PARAMETERS, ParameterError, check_values, declare,
                                            default_model_config_path, publish_every_steps)
-from catenary_ros.nodes.realtime import LoopThreadScheduling, RealtimeError, cpu_list_text
+from catenary_ros.nodes.realtime import LoopThreadScheduling, RealtimeError
 from catenary_ros.nodes.recording_session import RecordingError, RunRecording
 from catenary_ros.nodes.signals import stop_on_sigint_without_keyboard_interrupt
 from catenary_ros.nodes.step_loop import StepLoop, StepLoopGroup, taken_by_the_loop
@@ -98,7 +97,7 @@ class SimNode(Node):
         # with nothing to clean up (realtime.py; this is the thread that runs the loop).
         self._realtime = LoopThreadScheduling()
         try:
-            self._realtime.apply(p['thread_priority'], p['cpu_affinity'], p['lock_memory'])
+            self._realtime.change(p['thread_priority'], p['cpu_affinity'], p['lock_memory'])
         except RealtimeError as exc:
             raise StartupError(str(exc)) from None
 
@@ -628,21 +627,12 @@ class SimNode(Node):
         return SetParametersResult(successful=True)
 
     def _change_realtime(self, values: dict) -> Optional[str]:
-        """Apply the real-time parameters among `values` now (only trying tells whether the OS permits them: this
-        callback runs in the loop thread, which they are for); on a refusal the ones applied here are undone and
-        the reason is returned."""
-        rt = self._realtime
-        before = (rt.priority, cpu_list_text(rt.cpus), rt.memory_locked)
+        """Apply the real-time parameters among `values` now, all or nothing (only trying tells whether the OS
+        permits them: this callback runs in the loop thread, which they are for); the reason of a refusal."""
         try:
-            if 'thread_priority' in values:
-                rt.set_priority(values['thread_priority'])
-            if 'cpu_affinity' in values:
-                rt.set_cpus(values['cpu_affinity'])
-            if 'lock_memory' in values:
-                rt.set_memory_lock(values['lock_memory'])
+            self._realtime.change(values.get('thread_priority'), values.get('cpu_affinity'),
+                                  values.get('lock_memory'))
         except RealtimeError as exc:
-            with contextlib.suppress(RealtimeError):
-                rt.apply(*before)
             return str(exc)
         return None
 
