@@ -17,6 +17,8 @@ run keeps what it measured):
   live_recording  the same live loop (no probe) without and with recording, alternated: achieved factor and
               tick lateness of each (issue 4: recording costs the live loop little)
   sweep       peak RSS of a 64-point speed sweep (`catenary run --speed ...`, bench_memory.py); full only
+  sweep_parallel  an 8-speed sweep with `catenary run --jobs 1` and `--jobs 0` (a worker per CPU), alternated:
+              wall-time speed-up, same rows (bench_sweep.py); full only
   memory      RSS of sim from start-up to the end of a 30-min continuous run (quick: the live run's)
 Keys of issue 5 at the top level of the JSON (null where a stage was skipped); the stages' own dicts below.
 See README.md, "Benchmarks".
@@ -37,9 +39,9 @@ sys.path.insert(0, str(BENCH.parent))
 from node_runs import REPO_ROOT  # noqa: E402  (also makes DDS local for this process)
 
 FULL = dict(loop_s=5.0, loop_pairs=3, live_s=300.0, memory_s=1800.0, throughput_s=20.0, throughput_pairs=3, sweep_points=64,
-            live_recording_s=60.0, live_recording_pairs=2)
+            live_recording_s=60.0, live_recording_pairs=2, sweep_parallel_points=8, sweep_parallel_pairs=2)
 QUICK = dict(loop_s=2.0, loop_pairs=1, live_s=30.0, memory_s=0.0, throughput_s=4.0, throughput_pairs=2, sweep_points=0,
-             live_recording_s=5.0, live_recording_pairs=1)
+             live_recording_s=5.0, live_recording_pairs=1, sweep_parallel_points=0, sweep_parallel_pairs=0)
 
 
 def machine() -> dict:
@@ -138,6 +140,8 @@ def summary_keys(r: dict) -> dict:
         'rss_slope_mb_per_h': rss_slope_mb_per_h(memory),
         'memory_run_s': _get(memory, 'wall_s'),
         'sweep_peak_rss_mb': _get(r.get('sweep'), 'peak_rss_mb'),
+        'sweep_parallel_speedup': _get(r.get('sweep_parallel'), 'speedup'),
+        'sweep_parallel_cpus': _get(r.get('sweep_parallel'), 'cpus'),
     }
 
 
@@ -185,6 +189,8 @@ def table(results: dict) -> str:
         ('  ... after warm-up [MB]', _fmt(k['rss_growth_after_warmup_mb'], '.1f'), ''),
         ('  ... trend after 2 min [MB/h]', _fmt(k['rss_slope_mb_per_h'], '.1f'), ''),
         ('64-point sweep peak RSS [MB]', _fmt(k['sweep_peak_rss_mb'], '.0f'), ''),
+        (f'sweep wall-time speed-up, --jobs 0 ({_fmt(k.get("sweep_parallel_cpus"), "d")} CPUs) over --jobs 1',
+         _fmt(k.get('sweep_parallel_speedup'), '.2f'), ''),
     ]
     width = max(len(r[0]) for r in rows)
     lines = [f'{"measurement":<{width}}  {"value":>22}  target', '-' * (width + 40)]
@@ -196,7 +202,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--quick', action='store_true', help='short version (about a minute or two)')
     parser.add_argument('--json', default=str(BENCH / 'results.json'))
-    parser.add_argument('--skip', nargs='*', default=[], choices=['core', 'loop', 'throughput', 'live', 'live_recording', 'sweep', 'memory'],
+    parser.add_argument('--skip', nargs='*', default=[], choices=['core', 'loop', 'throughput', 'live', 'live_recording', 'sweep', 'sweep_parallel', 'memory'],
                         help='stages to leave out (their keys are null, unless --reuse has them)')
     parser.add_argument('--reuse', metavar='JSON',
                         help='a previous results file: skipped stages are taken from it (marked in "reused")')
@@ -244,6 +250,7 @@ def main(argv=None) -> int:
     import bench_live
     import bench_loop_overhead
     import bench_memory
+    import bench_sweep
 
     def core():
         r = bench_core.run(args.quick)
@@ -260,6 +267,9 @@ def main(argv=None) -> int:
                                                                    plan['live_recording_pairs'], progress=_log))
     if plan['sweep_points']:
         stage('sweep', lambda: bench_memory.sweep_peak_rss(plan['sweep_points']))
+    if plan['sweep_parallel_points']:
+        stage('sweep_parallel', lambda: bench_sweep.parallel_speedup(plan['sweep_parallel_points'],
+                                                                     plan['sweep_parallel_pairs'], progress=_log))
     if plan['memory_s']:
         stage('memory', lambda: bench_live.live_run(plan['memory_s'], probe=False, jitter_reference=False,
                                                     rss_every_s=30.0, progress=_log))

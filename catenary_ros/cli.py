@@ -1,13 +1,13 @@
 """`catenary`: the ROS-free command line of catenary_ros.
 
-    catenary run --config FILE --speed KMH [KMH ...] [--json] [--plot DIR]
-    catenary validate [--config FILE] [--speed KMH ...] [--ranges FILE] [--json]
+    catenary run --config FILE --speed KMH [KMH ...] [--json] [--plot DIR] [--jobs N]
+    catenary validate [--config FILE] [--speed KMH ...] [--ranges FILE] [--json] [--jobs N]
     catenary stiffness [--config FILE] [--span N] [--json]
     catenary wave-speed [--config FILE] [--freq HZ ...] [--json]
     catenary info|recover|report FILE.mcap           (recording commands)
 
 Exit status: 0 ok, 1 validation failed (validate) or unusable recording,
-2 bad arguments or configuration (one line on stderr, no traceback).
+2 bad arguments or configuration (one line on stderr, no traceback), 130 Ctrl-C.
 """
 from __future__ import annotations
 
@@ -139,6 +139,19 @@ def _run_line(row: dict) -> str:
     return "  ".join(cells)
 
 
+def _speed_runs(cfg, speeds, jobs: int, **options):
+    """The passes of a sweep in speed order (core/sweep.py: on ``jobs`` processes); a model error of
+    any of them is a configuration error (exit 2)."""
+    from .core.sweep import run_speeds_iter  # scipy: imported once the arguments are known to be good
+    runs = run_speeds_iter(cfg, speeds, jobs=jobs, **options)
+    while True:
+        with _ModelErrors(cfg):
+            result = next(runs, None)
+        if result is None:
+            return
+        yield result
+
+
 def cmd_run(args) -> int:
     cfg = _load_model(args.config, DEFAULT_MODEL)
     speeds = args.speed if args.speed else [cfg.simulation.speed_kmh]
@@ -149,14 +162,12 @@ def cmd_run(args) -> int:
             plot_dir.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise CliError(f"--plot: cannot create {plot_dir}: {exc.strerror or exc}") from None
-    from .core.analyses import run_speed  # scipy: imported once the arguments are known to be good
     if not args.json:
         print(f"# {cfg.name} ({cfg.source_path}): statistics over {cfg.analysis.window_m[0]:g}-"
               f"{cfg.analysis.window_m[1]:g} m, contact force low-pass {cfg.analysis.filter_cutoff_hz:g} Hz")
         print(_run_header(), flush=True)
-    for v in speeds:
-        with _ModelErrors(cfg):
-            result = run_speed(cfg, v, time_step_s=args.time_step, element_length_m=args.element_length)
+    for result in _speed_runs(cfg, speeds, args.jobs, time_step_s=args.time_step,
+                              element_length_m=args.element_length):
         for row in result.rows:
             if args.json:
                 print(json.dumps({k: _json_safe(val) for k, val in row.items()}), flush=True)
@@ -183,11 +194,7 @@ def cmd_validate(args) -> int:
                 raise CliError(f"--speed: the reference table {ranges.path} has no ranges at {v:g} km/h "
                                f"(it has {', '.join(f'{s:g}' for s in sorted(q.ranges))})")
     _check_speeds(cfg, speeds)
-    from .core.analyses import run_speed
-    runs = []
-    for v in speeds:
-        with _ModelErrors(cfg):
-            runs.append(run_speed(cfg, v))
+    runs = list(_speed_runs(cfg, speeds, args.jobs))
     rows = []
     for k, name in enumerate(p.name for p in cfg.pantographs):
         rows += compare({run.speed_kmh: run.rows[k] for run in runs}, ranges, pantograph=name)
@@ -285,6 +292,16 @@ def cmd_wave_speed(args) -> int:
     return 0
 
 
+def _job_count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 0 (0: one per CPU), got {text!r}")
+    return value
+
+
 # --------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="catenary", description="catenary_ros command line: batch simulation, EN 50318 "
@@ -295,6 +312,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     def add_config(p, default):
         p.add_argument("--config", metavar="FILE", help=f"model YAML (default: the package's config/{default})")
+
+    def add_jobs(p):
+        p.add_argument("-j", "--jobs", type=_job_count, default=1, metavar="N",
+                       help="speeds run at once, one worker process each (default 1; 0: one per CPU); "
+                            "the output keeps the order of the speeds")
 
     p = sub.add_parser("run", help="coupled pantograph-catenary runs: contact statistics per speed",
                        description="Run the coupled simulation once per speed (one pass over the line until "
@@ -307,6 +329,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="DIR", help="write contact force and uplift against position as PNG files")
     p.add_argument("--time-step", type=float, metavar="S", help="override simulation.time_step_s")
     p.add_argument("--element-length", type=float, metavar="M", help="override simulation.element_length_m")
+    add_jobs(p)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("validate", help="EN 50318 reference table: the model's values beside the ranges",
@@ -317,6 +340,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="speeds to check (default: every speed of the table, 250 and 300 km/h)")
     p.add_argument("--ranges", metavar="FILE", help=f"reference ranges YAML (default: config/{DEFAULT_RANGES})")
     p.add_argument("--json", action="store_true", help="one JSON object per row")
+    add_jobs(p)
     p.set_defaults(func=cmd_validate)
 
     p = sub.add_parser("stiffness", help="static stiffness (elasticity) of the contact wire along one span",
@@ -358,6 +382,9 @@ def main(argv=None) -> int:
         return 2
     except BrokenPipeError:  # `catenary run ... | head`
         return 0
+    except KeyboardInterrupt:  # Ctrl-C: the sweep's workers are already ended (core/sweep.py)
+        print("interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

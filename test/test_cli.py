@@ -4,8 +4,10 @@ from __future__ import annotations
 import copy
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -173,3 +175,80 @@ def test_wave_speed_command():
     rows = [json.loads(line) for line in result.stdout.splitlines()]
     assert [r['frequency_hz'] for r in rows] == [0.0, 100.0]
     assert rows[0]['beam_to_string'] == pytest.approx(1.0) and rows[1]['beam_to_string'] > 1.0
+
+
+# ---------------------------------------------------------------- --jobs: a sweep on several processes
+def rows_of(result) -> list[dict]:
+    assert result.returncode == 0, result.stderr
+    return [json.loads(line) for line in result.stdout.splitlines()]
+
+
+def without_wall_time(rows: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if k != 'wall_s'} for r in rows]
+
+
+def test_jobs_give_the_same_rows_in_the_order_of_the_speeds(small_config):
+    speeds = (250, 150, 300, 200)
+    one = rows_of(catenary('run', '--config', small_config, '--speed', *speeds, '--json'))
+    two = rows_of(catenary('run', '--config', small_config, '--speed', *speeds, '--json', '--jobs', 2))
+    assert [r['speed_kmh'] for r in two] == [float(v) for v in speeds]
+    assert without_wall_time(two) == without_wall_time(one)  # the same numbers, bit for bit
+    assert len({r['fm_n'] for r in two}) == len(speeds)
+
+
+def test_validate_with_jobs_gives_the_same_rows(small_config, tmp_path):
+    ranges = ranges_file(tmp_path / 'ok.yaml', 150.0, (1, 1000))
+    one = rows_of(catenary('validate', '--config', small_config, '--ranges', ranges, '--json'))
+    two = rows_of(catenary('validate', '--config', small_config, '--ranges', ranges, '--json', '-j', 0))
+    assert two == one and len(one) == 2
+
+
+def test_a_pass_that_fails_in_a_worker_is_the_same_one_line_error(small_config, tmp_path):
+    """Aerodynamic downforce that only at 300 km/h pulls the pantograph off the wire: the other passes run."""
+    d = yaml.safe_load(small_config.read_text())
+    d['pantograph']['masses'][1]['aero_uplift'] = {'quadratic_n_s2_m2': -0.02}
+    config = write_config(tmp_path / 'downforce.yaml', d)
+    for jobs in (1, 2):
+        result = catenary('run', '--config', config, '--speed', 100, 300, 100, '--json', '--jobs', jobs)
+        assert_one_line_error(result, str(config), 'does not reach the wire')
+        assert [json.loads(line)['speed_kmh'] for line in result.stdout.splitlines()] == [100.0], jobs
+
+
+def test_bad_job_counts_are_refused():
+    assert_one_line_error(catenary('run', '--jobs', -1), '--jobs', '-1')
+    assert_one_line_error(catenary('validate', '--jobs', 'many'), '--jobs', 'many')
+
+
+def processes_in_group(pgid: int) -> list[int]:
+    found = []
+    for entry in os.listdir('/proc'):
+        if entry.isdigit():
+            try:
+                if os.getpgid(int(entry)) == pgid:
+                    found.append(int(entry))
+            except ProcessLookupError:
+                pass
+    return found
+
+
+@pytest.mark.skipif(not sys.platform.startswith('linux'), reason='reads /proc')
+def test_ctrl_c_ends_a_parallel_sweep_and_its_workers(small_config):
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join([str(REPO_ROOT)] + [p for p in [env.get('PYTHONPATH')] if p])
+    sweep = subprocess.Popen([sys.executable, '-m', 'catenary_ros', 'run', '--config', str(small_config),
+                              '--speed', *['200'] * 40, '--json', '--jobs', '2'], cwd=REPO_ROOT, env=env,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        assert json.loads(sweep.stdout.readline())['speed_kmh'] == 200.0  # the pool is at work
+        os.killpg(sweep.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole group
+        out, err = sweep.communicate(timeout=30)
+    finally:
+        if sweep.poll() is None:
+            os.killpg(sweep.pid, signal.SIGKILL)
+    assert sweep.returncode == 130, (sweep.returncode, err)
+    assert err.strip() == 'interrupted', err  # no traceback from the workers
+    assert len(out.splitlines()) < 39
+    deadline = time.monotonic() + 10.0
+    while processes_in_group(sweep.pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert processes_in_group(sweep.pid) == []

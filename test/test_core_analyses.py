@@ -231,3 +231,13 @@ def test_two_pantographs_200m_apart_on_the_seed_line(seed_cfg):
         assert tuple(r) == RESULT_KEYS and r['n_samples'] > 0
         assert 0.0 <= r['contact_loss_pct'] <= 100.0
     assert trail['sigma_n'] > 1.2 * lead['sigma_n']
+
+
+def test_sweep_worker_count():
+    from catenary_ros.core.sweep import available_cpus, worker_count
+    assert worker_count(1, 10) == 1
+    assert worker_count(0, 1000) == available_cpus()
+    assert worker_count(8, 3) == 3      # never more processes than speeds
+    assert worker_count(0, 0) == 1
+    with pytest.raises(ValueError, match='jobs'):
+        worker_count(-1, 4)

@@ -1,0 +1,104 @@
+"""Speed sweeps on several processes: ``catenary run/validate --jobs N``.
+
+Each speed is an independent pass (analyses.run_speed), so a sweep is a pool
+of worker processes, one pass per task, results in the order of the speeds.
+Why it is built this way:
+
+- Processes, not threads: a step is Python and small numpy calls that hold
+  the GIL, so threads would not overlap.
+- Workers come from the forkserver (a clean process that has imported the
+  model once), not from forking this one, which may already run BLAS threads;
+  and they run with single-threaded BLAS, so that N workers use N cores and
+  not N times the machine's cores.
+- Workers ignore SIGINT: Ctrl-C reaches the whole process group, and the
+  parent ends the pool itself instead of every worker printing a traceback.
+- The modal method's basis is made (and cached on disk) by the parent first,
+  so the workers read it instead of each running the eigen-solve.
+"""
+from __future__ import annotations
+
+import contextlib
+import functools
+import multiprocessing
+import os
+import signal
+from typing import Iterator, Sequence
+
+from .analyses import SpeedRun, run_speed
+from .config import ModelConfig
+
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def available_cpus() -> int:
+    """CPUs this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def worker_count(jobs: int, n_speeds: int) -> int:
+    """Processes for a sweep: ``jobs`` (0: one per available CPU), never more than the speeds."""
+    if jobs < 0:
+        raise ValueError(f"jobs must be >= 0 (0: one per CPU), got {jobs}")
+    wanted = available_cpus() if jobs == 0 else jobs
+    return max(1, min(wanted, n_speeds))
+
+
+def run_speeds_iter(cfg: ModelConfig, speeds_kmh: Sequence[float], *, jobs: int = 1,
+                    time_step_s: float | None = None, element_length_m: float | None = None) -> Iterator[SpeedRun]:
+    """run_speed() for every speed, in the given order, on ``worker_count(jobs, ...)`` processes
+    (1: in this process). A pass that raises re-raises its exception here, and ends the pool."""
+    task = functools.partial(_run_one, cfg, time_step_s, element_length_m)
+    n = worker_count(jobs, len(speeds_kmh))
+    if n == 1:
+        for v in speeds_kmh:
+            yield task(v)
+        return
+    _prepare_modal_basis(cfg, element_length_m)
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        context = multiprocessing.get_context("forkserver")
+        context.set_forkserver_preload([__name__])  # numpy, scipy and the model imported once, not per worker
+    else:
+        context = multiprocessing.get_context("spawn")
+    with _single_threaded_blas():  # the workers' (and the forkserver's) environment
+        pool = context.Pool(n, initializer=_ignore_sigint)
+    try:
+        yield from pool.imap(task, speeds_kmh)
+        pool.close()
+    except BaseException:  # an error, Ctrl-C or the caller stopping early: no worker is left running
+        pool.terminate()
+        raise
+    finally:
+        pool.join()
+
+
+def _run_one(cfg: ModelConfig, time_step_s, element_length_m, speed_kmh: float) -> SpeedRun:
+    return run_speed(cfg, speed_kmh, time_step_s=time_step_s, element_length_m=element_length_m)
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@contextlib.contextmanager
+def _single_threaded_blas():
+    saved = {name: os.environ.get(name) for name in BLAS_THREAD_VARIABLES}
+    os.environ.update({name: "1" for name in BLAS_THREAD_VARIABLES})
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+def _prepare_modal_basis(cfg: ModelConfig, element_length_m: float | None) -> None:
+    from .modal import modal_basis, modal_cache_dir
+    if cfg.numerics.method != "modal" or modal_cache_dir() is None:
+        return  # (no cache: every worker computes its own, as every run does then)
+    from .catenary import CatenaryModel
+    modal_basis(CatenaryModel(cfg, element_length_m), cfg.numerics.modal_cutoff_hz)
