@@ -1,6 +1,6 @@
 """`catenary`: the ROS-free command line of catenary_ros.
 
-    catenary run --config FILE --speed KMH [KMH ...] [--json] [--plot DIR] [--jobs N]
+    catenary run --config FILE --speed KMH [KMH ...] [--set KEY=V1,V2 ...] [--json] [--plot DIR] [--jobs N]
     catenary validate [--config FILE] [--speed KMH ...] [--ranges FILE] [--json] [--jobs N]
     catenary stiffness [--config FILE] [--span N] [--json]
     catenary wave-speed [--config FILE] [--freq HZ ...] [--json]
@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -50,8 +51,14 @@ def package_config(name: str) -> Path:
     raise CliError(f"cannot find the package's config/{name} (not installed, no source tree): pass --config FILE")
 
 
+_WARNED: set[str] = set()
+
+
 def _warn(text: str) -> None:
-    print(f"warning: {text}", file=sys.stderr)
+    """A warning on stderr, once (the variants of a --set sweep share most of theirs)."""
+    if text not in _WARNED:
+        _WARNED.add(text)
+        print(f"warning: {text}", file=sys.stderr)
 
 
 def _load_model(path: str | None, default: str):
@@ -139,11 +146,11 @@ def _run_line(row: dict) -> str:
     return "  ".join(cells)
 
 
-def _speed_runs(cfg, speeds, jobs: int, **options):
-    """The passes of a sweep in speed order (core/sweep.py: on ``jobs`` processes); a model error of
-    any of them is a configuration error (exit 2)."""
-    from .core.sweep import run_speeds_iter  # scipy: imported once the arguments are known to be good
-    runs = run_speeds_iter(cfg, speeds, jobs=jobs, **options)
+def _passes(cfg, passes, jobs: int, **options):
+    """The passes of a sweep, (config, speed) pairs, in order (core/sweep.py: on ``jobs`` processes); a model
+    error of any of them is a configuration error of ``cfg``'s file (exit 2)."""
+    from .core.sweep import run_passes_iter  # scipy: imported once the arguments are known to be good
+    runs = run_passes_iter(passes, jobs=jobs, **options)
     while True:
         with _ModelErrors(cfg):
             result = next(runs, None)
@@ -152,30 +159,60 @@ def _speed_runs(cfg, speeds, jobs: int, **options):
         yield result
 
 
+def _load_variants(path: str | None, default: str, assignments: list[str]):
+    from .core.variants import model_variants
+    try:
+        return model_variants(path if path else package_config(default), assignments)
+    except ValueError as exc:
+        from .core.config import ConfigError
+        if isinstance(exc, ConfigError):
+            raise
+        raise CliError(f"--set: {exc}") from None
+
+
+def _plot_subdirectory(label: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._=+-]+", "_", label.replace(" ", ",")) or "model"
+
+
 def cmd_run(args) -> int:
-    cfg = _load_model(args.config, DEFAULT_MODEL)
-    speeds = args.speed if args.speed else [cfg.simulation.speed_kmh]
-    _check_speeds(cfg, speeds if args.speed else None)
+    variants = _load_variants(args.config, DEFAULT_MODEL, args.set)
+    cfg = variants[0].cfg
+    for variant in variants:
+        _check_speeds(variant.cfg, args.speed)
+    passes = [(variant, v) for variant in variants for v in (args.speed or [variant.cfg.simulation.speed_kmh])]
     plot_dir = Path(args.plot) if args.plot else None
     if plot_dir is not None:
         try:
             plot_dir.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise CliError(f"--plot: cannot create {plot_dir}: {exc.strerror or exc}") from None
+        import importlib.util
+        if importlib.util.find_spec("matplotlib") is None:  # before the passes, not after them
+            raise CliError("--plot needs matplotlib, which this Python does not have (pip install matplotlib)")
     if not args.json:
         print(f"# {cfg.name} ({cfg.source_path}): statistics over {cfg.analysis.window_m[0]:g}-"
               f"{cfg.analysis.window_m[1]:g} m, contact force low-pass {cfg.analysis.filter_cutoff_hz:g} Hz")
         print(_run_header(), flush=True)
-    for result in _speed_runs(cfg, speeds, args.jobs, time_step_s=args.time_step,
-                              element_length_m=args.element_length):
+    shown = None
+    runs = _passes(cfg, [(variant.cfg, v) for variant, v in passes], args.jobs, time_step_s=args.time_step,
+                   element_length_m=args.element_length)
+    for (variant, _), result in zip(passes, runs):
+        if variant is not shown and variant.values and not args.json:
+            print(f"# set {variant.label}", flush=True)
+        shown = variant
         for row in result.rows:
             if args.json:
+                if variant.values:
+                    row = {**row, "set": variant.values}
                 print(json.dumps({k: _json_safe(val) for k, val in row.items()}), flush=True)
             else:
                 print(_run_line(row), flush=True)
         if plot_dir is not None:
             from .plots import plot_speed_run
-            for path in plot_speed_run(result, plot_dir, cutoff_hz=cfg.analysis.filter_cutoff_hz, name=cfg.name):
+            directory = plot_dir / _plot_subdirectory(variant.label) if variant.values else plot_dir
+            directory.mkdir(exist_ok=True)
+            for path in plot_speed_run(result, directory, cutoff_hz=variant.cfg.analysis.filter_cutoff_hz,
+                                       name=f"{variant.cfg.name} {variant.label}".strip()):
                 print(f"wrote {path}", file=sys.stderr)
     return 0
 
@@ -194,7 +231,7 @@ def cmd_validate(args) -> int:
                 raise CliError(f"--speed: the reference table {ranges.path} has no ranges at {v:g} km/h "
                                f"(it has {', '.join(f'{s:g}' for s in sorted(q.ranges))})")
     _check_speeds(cfg, speeds)
-    runs = list(_speed_runs(cfg, speeds, args.jobs))
+    runs = list(_passes(cfg, [(cfg, v) for v in speeds], args.jobs))
     rows = []
     for k, name in enumerate(p.name for p in cfg.pantographs):
         rows += compare({run.speed_kmh: run.rows[k] for run in runs}, ranges, pantograph=name)
@@ -329,6 +366,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="DIR", help="write contact force and uplift against position as PNG files")
     p.add_argument("--time-step", type=float, metavar="S", help="override simulation.time_step_s")
     p.add_argument("--element-length", type=float, metavar="M", help="override simulation.element_length_m")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=V1[,V2...]",
+                   help="a parameter study: run the model with KEY (as in the model file, e.g. contact_wire.tension_n "
+                        "or pantograph.masses[2].stiffness_n_m) at each value; several --set: every combination")
     add_jobs(p)
     p.set_defaults(func=cmd_run)
 

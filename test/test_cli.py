@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import copy
+import importlib.util
 import json
 import os
 import signal
@@ -252,3 +253,57 @@ def test_ctrl_c_ends_a_parallel_sweep_and_its_workers(small_config):
     while processes_in_group(sweep.pid) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert processes_in_group(sweep.pid) == []
+
+
+# ---------------------------------------------------------------- --set: parameter studies
+def test_set_runs_every_combination_as_if_the_file_were_edited(small_config, tmp_path):
+    study = rows_of(catenary('run', '--config', small_config, '--speed', 200, 250, '--json', '--jobs', 2,
+                             '--set', 'contact_wire.tension_n=18000,22000',
+                             '--set', 'pantograph.masses[2].stiffness_n_m=9430,12000'))
+    assert [(r['set']['contact_wire.tension_n'], r['set']['pantograph.masses[2].stiffness_n_m'], r['speed_kmh'])
+            for r in study] == [(t, k, v) for t in (18000, 22000) for k in (9430, 12000) for v in (200.0, 250.0)]
+    d = yaml.safe_load(small_config.read_text())
+    d['contact_wire']['tension_n'] = 22000
+    d['pantograph']['masses'][2]['stiffness_n_m'] = 12000
+    edited = rows_of(catenary('run', '--config', write_config(tmp_path / 'edited.yaml', d), '--speed', 200, 250,
+                              '--json'))
+    assert without_wall_time(edited) == [{k: v for k, v in r.items() if k not in ('wall_s', 'set')}
+                                         for r in study[-2:]]
+    # a tauter contact wire: less uplift and a steadier force (the wave speed rises)
+    for v in (200.0, 250.0):
+        slack, taut = (next(r for r in study if r['speed_kmh'] == v and r['set']['contact_wire.tension_n'] == t
+                            and r['set']['pantograph.masses[2].stiffness_n_m'] == 9430) for t in (18000, 22000))
+        assert taut['uplift_mean_m'] < slack['uplift_mean_m'] and taut['sigma_n'] < slack['sigma_n']
+
+
+def test_set_table_marks_each_variant(small_config):
+    result = catenary('run', '--config', small_config, '--speed', 200, '--set', 'contact_wire.tension_n=18000,22000')
+    assert result.returncode == 0, result.stderr
+    marks = [line for line in result.stdout.splitlines() if line.startswith('# set ')]
+    assert marks == ['# set contact_wire.tension_n=18000', '# set contact_wire.tension_n=22000']
+
+
+def test_set_refuses_bad_keys_and_values_in_one_line(small_config):
+    assert_one_line_error(catenary('run', '--config', small_config, '--set', 'contact_wire.tension_n=20000,-5'),
+                          str(small_config), 'contact_wire.tension_n', 'with contact_wire.tension_n=-5')
+    assert_one_line_error(catenary('run', '--config', small_config, '--set', 'contact_wire.colour=red'),
+                          'contact_wire.colour', 'unknown key')
+    assert_one_line_error(catenary('run', '--config', small_config, '--set', 'contact wire=1'), '--set')
+    assert_one_line_error(catenary('run', '--config', small_config, '--set', 'contact_wire.tension_n'), '--set')
+
+
+def test_set_plots_go_to_a_directory_per_variant(small_config, tmp_path):
+    out = tmp_path / 'plots'
+    result = catenary('run', '--config', small_config, '--speed', 150, '--plot', out,
+                      '--set', 'contact_wire.tension_n=18000,22000')
+    assert result.returncode == 0, result.stderr
+    for variant in ('contact_wire.tension_n=18000', 'contact_wire.tension_n=22000'):
+        assert (out / variant / 'contact_force_150kmh.png').read_bytes().startswith(b'\x89PNG'), variant
+
+
+@pytest.mark.skipif(importlib.util.find_spec('matplotlib') is not None,
+                    reason='for a Python without matplotlib (CI runs it in the compat job)')
+def test_plot_without_matplotlib_is_a_one_line_error_before_any_pass(small_config, tmp_path):
+    result = catenary('run', '--config', small_config, '--speed', 150, '--plot', tmp_path / 'plots')
+    assert_one_line_error(result, '--plot', 'matplotlib')
+    assert result.stdout == ''

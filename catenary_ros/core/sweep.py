@@ -1,7 +1,7 @@
-"""Speed sweeps on several processes: ``catenary run/validate --jobs N``.
+"""Sweeps on several processes: ``catenary run/validate --jobs N``.
 
-Each speed is an independent pass (analyses.run_speed), so a sweep is a pool
-of worker processes, one pass per task, results in the order of the speeds.
+Each (model, speed) is an independent pass (analyses.run_speed), so a sweep is
+a pool of worker processes, one pass per task, results in the given order.
 Why it is built this way:
 
 - Processes, not threads: a step is Python and small numpy calls that hold
@@ -12,8 +12,9 @@ Why it is built this way:
   not N times the machine's cores.
 - Workers ignore SIGINT: Ctrl-C reaches the whole process group, and the
   parent ends the pool itself instead of every worker printing a traceback.
-- The modal method's basis is made (and cached on disk) by the parent first,
-  so the workers read it instead of each running the eigen-solve.
+- The modal method's bases (one per model of the sweep) are made and cached
+  on disk by the workers first, one each, so that the passes read them
+  instead of each running the same eigen-solve.
 """
 from __future__ import annotations
 
@@ -25,7 +26,9 @@ import signal
 from typing import Iterator, Sequence
 
 from .analyses import SpeedRun, run_speed
+from .catenary import CatenaryModel
 from .config import ModelConfig
+from .modal import modal_basis, modal_cache_dir
 
 BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
@@ -46,17 +49,21 @@ def worker_count(jobs: int, n_speeds: int) -> int:
     return max(1, min(wanted, n_speeds))
 
 
-def run_speeds_iter(cfg: ModelConfig, speeds_kmh: Sequence[float], *, jobs: int = 1,
+def run_speeds_iter(cfg: ModelConfig, speeds_kmh: Sequence[float], **options) -> Iterator[SpeedRun]:
+    """run_speed() for every speed, in the given order (options: run_passes_iter's)."""
+    return run_passes_iter([(cfg, v) for v in speeds_kmh], **options)
+
+
+def run_passes_iter(passes: Sequence[tuple[ModelConfig, float]], *, jobs: int = 1,
                     time_step_s: float | None = None, element_length_m: float | None = None) -> Iterator[SpeedRun]:
-    """run_speed() for every speed, in the given order, on ``worker_count(jobs, ...)`` processes
+    """run_speed() for every (config, speed), in the given order, on ``worker_count(jobs, ...)`` processes
     (1: in this process). A pass that raises re-raises its exception here, and ends the pool."""
-    task = functools.partial(_run_one, cfg, time_step_s, element_length_m)
-    n = worker_count(jobs, len(speeds_kmh))
+    task = functools.partial(_run_one, time_step_s, element_length_m)
+    n = worker_count(jobs, len(passes))
     if n == 1:
-        for v in speeds_kmh:
-            yield task(v)
+        for p in passes:
+            yield task(p)
         return
-    _prepare_modal_basis(cfg, element_length_m)
     if "forkserver" in multiprocessing.get_all_start_methods():
         context = multiprocessing.get_context("forkserver")
         context.set_forkserver_preload([__name__])  # numpy, scipy and the model imported once, not per worker
@@ -65,7 +72,10 @@ def run_speeds_iter(cfg: ModelConfig, speeds_kmh: Sequence[float], *, jobs: int 
     with _single_threaded_blas():  # the workers' (and the forkserver's) environment
         pool = context.Pool(n, initializer=_ignore_sigint)
     try:
-        yield from pool.imap(task, speeds_kmh)
+        bases = _distinct(cfg for cfg, _ in passes if cfg.numerics.method == "modal")
+        if bases and modal_cache_dir() is not None:  # (no cache: every pass computes its own, as ever)
+            pool.map(functools.partial(_make_modal_basis, element_length_m), bases)
+        yield from pool.imap(task, passes)
         pool.close()
     except BaseException:  # an error, Ctrl-C or the caller stopping early: no worker is left running
         pool.terminate()
@@ -74,8 +84,17 @@ def run_speeds_iter(cfg: ModelConfig, speeds_kmh: Sequence[float], *, jobs: int 
         pool.join()
 
 
-def _run_one(cfg: ModelConfig, time_step_s, element_length_m, speed_kmh: float) -> SpeedRun:
+def _run_one(time_step_s, element_length_m, config_and_speed: tuple[ModelConfig, float]) -> SpeedRun:
+    cfg, speed_kmh = config_and_speed
     return run_speed(cfg, speed_kmh, time_step_s=time_step_s, element_length_m=element_length_m)
+
+
+def _distinct(configs) -> list[ModelConfig]:
+    unique: list[ModelConfig] = []
+    for cfg in configs:
+        if cfg not in unique:
+            unique.append(cfg)
+    return unique
 
 
 def _ignore_sigint() -> None:
@@ -96,9 +115,6 @@ def _single_threaded_blas():
                 os.environ[name] = value
 
 
-def _prepare_modal_basis(cfg: ModelConfig, element_length_m: float | None) -> None:
-    from .modal import modal_basis, modal_cache_dir
-    if cfg.numerics.method != "modal" or modal_cache_dir() is None:
-        return  # (no cache: every worker computes its own, as every run does then)
-    from .catenary import CatenaryModel
+def _make_modal_basis(element_length_m: float | None, cfg: ModelConfig) -> None:
+    """Compute and cache a modal basis before the passes that read it (once per model, on the workers)."""
     modal_basis(CatenaryModel(cfg, element_length_m), cfg.numerics.modal_cutoff_hz)
