@@ -160,13 +160,15 @@ def _passes(cfg, passes, jobs: int, **options):
 
 
 def _load_variants(path: str | None, default: str, assignments: list[str]):
+    """The model file's variants of ``--set`` (just the file without any); a malformed ``--set`` is an
+    argument error, a value the model refuses a configuration error naming the file and the key."""
+    from .core.config import ConfigError
     from .core.variants import model_variants
     try:
         return model_variants(path if path else package_config(default), assignments)
+    except ConfigError:
+        raise
     except ValueError as exc:
-        from .core.config import ConfigError
-        if isinstance(exc, ConfigError):
-            raise
         raise CliError(f"--set: {exc}") from None
 
 
