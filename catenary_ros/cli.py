@@ -352,15 +352,15 @@ def build_parser() -> argparse.ArgumentParser:
     def add_config(p, default):
         p.add_argument("--config", metavar="FILE", help=f"model YAML (default: the package's config/{default})")
 
-    def add_jobs(p):
+    def add_jobs(p, passes: str):
         p.add_argument("-j", "--jobs", type=_job_count, default=1, metavar="N",
-                       help="speeds run at once, one worker process each (default 1; 0: one per CPU); "
-                            "the output keeps the order of the speeds")
+                       help=f"{passes} run at once, one worker process each (default 1; 0: one per CPU); "
+                            "the output keeps their order")
 
     p = sub.add_parser("run", help="coupled pantograph-catenary runs: contact statistics per speed",
-                       description="Run the coupled simulation once per speed (one pass over the line until "
-                                   "every pantograph has passed the analysed spans) and print the EN 50318 "
-                                   "statistics per pantograph.")
+                       description="Run the coupled simulation once per speed and --set variant (one pass over "
+                                   "the line until every pantograph has passed the analysed spans) and print "
+                                   "the EN 50318 statistics per pantograph.")
     add_config(p, DEFAULT_MODEL)
     p.add_argument("--speed", type=float, nargs="+", metavar="KMH", help="train speed(s) in km/h "
                    "(default: the config's simulation.speed_kmh)")
@@ -371,7 +371,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="KEY=V1[,V2...]",
                    help="a parameter study: run the model with KEY (as in the model file, e.g. contact_wire.tension_n "
                         "or pantograph.masses[2].stiffness_n_m) at each value; several --set: every combination")
-    add_jobs(p)
+    add_jobs(p, "passes (speeds, --set variants)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("validate", help="EN 50318 reference table: the model's values beside the ranges",
@@ -382,7 +382,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="speeds to check (default: every speed of the table, 250 and 300 km/h)")
     p.add_argument("--ranges", metavar="FILE", help=f"reference ranges YAML (default: config/{DEFAULT_RANGES})")
     p.add_argument("--json", action="store_true", help="one JSON object per row")
-    add_jobs(p)
+    add_jobs(p, "speeds")
     p.set_defaults(func=cmd_validate)
 
     p = sub.add_parser("stiffness", help="static stiffness (elasticity) of the contact wire along one span",
