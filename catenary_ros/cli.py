@@ -195,13 +195,15 @@ def cmd_run(args) -> int:
         print(f"# {cfg.name} ({cfg.source_path}): statistics over {cfg.analysis.window_m[0]:g}-"
               f"{cfg.analysis.window_m[1]:g} m, contact force low-pass {cfg.analysis.filter_cutoff_hz:g} Hz")
         print(_run_header(), flush=True)
-    shown = None
+    shown, all_rows, row_variants = None, [], []
     runs = _passes(cfg, [(variant.cfg, v) for variant, v in passes], args.jobs, time_step_s=args.time_step,
                    element_length_m=args.element_length)
     for (variant, _), result in zip(passes, runs):
         if variant is not shown and variant.values and not args.json:
             print(f"# set {variant.label}", flush=True)
         shown = variant
+        all_rows += result.rows
+        row_variants += [variant.label] * len(result.rows)
         for row in result.rows:
             if args.json:
                 if variant.values:
@@ -216,6 +218,10 @@ def cmd_run(args) -> int:
             for path in plot_speed_run(result, directory, cutoff_hz=variant.cfg.analysis.filter_cutoff_hz,
                                        name=f"{variant.cfg.name} {variant.label}".strip()):
                 print(f"wrote {path}", file=sys.stderr)
+    if plot_dir is not None and len({v for _, v in passes}) >= 2:
+        from .plots import plot_speed_summary
+        for path in plot_speed_summary(all_rows, plot_dir, row_variants, name=cfg.name):
+            print(f"wrote {path}", file=sys.stderr)
     return 0
 
 

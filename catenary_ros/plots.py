@@ -1,6 +1,11 @@
-"""PNG plots of a batch run like the seed's Figs. 10-17: contact force and
-contact-wire uplift at the contact point against position, one file each per
-speed, every pantograph in the same axes (matplotlib, Agg backend: no display).
+"""PNG plots of batch runs (matplotlib, Agg backend: no display).
+
+- Like the seed's Figs. 10-17: contact force and contact-wire uplift at the
+  contact point against position, one file each per speed, every pantograph
+  in the same axes (plot_speed_run).
+- Like its Figs. 18-20: the statistics against speed, a line per model
+  variant and pantograph (plot_speed_summary): mean contact force with
+  Fm +- 3 sigma, sigma with the common 0.3 Fm target, contact loss.
 """
 from __future__ import annotations
 
@@ -60,4 +65,63 @@ def plot_speed_run(run: SpeedRun, directory: Path, cutoff_hz: float = 20.0, name
     fig.savefig(path)
     plt.close(fig)
     paths.append(path)
+    return paths
+
+
+#: (file, y label, the row key, scale) of the summary plots against speed
+SUMMARY_QUANTITIES = (
+    ("summary_mean_force.png", "mean contact force Fm [N]", "fm_n", 1.0),
+    ("summary_sigma.png", "standard deviation sigma [N]", "sigma_n", 1.0),
+    ("summary_contact_loss.png", "contact loss [%]", "contact_loss_pct", 1.0),
+)
+
+
+def summary_series(rows: list[dict], variant_of_row: list[str] | None = None) -> dict:
+    """{row key: {line label: (speeds, values)}}, speeds ascending, one line per (variant, pantograph);
+    ``variant_of_row``: each row's variant label ('' or None: the model as it is)."""
+    variants = variant_of_row or [""] * len(rows)
+    several_pantographs = len({row["pantograph"] for row in rows}) > 1
+    series: dict = {}
+    for _, _, key, scale in SUMMARY_QUANTITIES + (("", "", "stat_max_n", 1.0), ("", "", "stat_min_n", 1.0)):
+        lines: dict = {}
+        for row, variant in zip(rows, variants):
+            label = " ".join(part for part in (variant, several_pantographs and row["pantograph"]) if part)
+            if row[key] is not None:
+                lines.setdefault(label, []).append((float(row["speed_kmh"]), scale * float(row[key])))
+        series[key] = {label: tuple(np.array(v) for v in zip(*sorted(points))) for label, points in lines.items()}
+    return series
+
+
+def plot_speed_summary(rows: list[dict], directory: Path, variant_of_row: list[str] | None = None,
+                       name: str = "") -> list[Path]:
+    """Write the SUMMARY_QUANTITIES plots of ``rows`` (catenary run's result rows) against speed."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    series = summary_series(rows, variant_of_row)
+    paths = []
+    for file, ylabel, key, _ in SUMMARY_QUANTITIES:
+        fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
+        for label, (v, y) in series[key].items():
+            line, = ax.plot(v, y, marker="o", lw=1.2, label=label or "model")
+            if key == "fm_n":
+                lo, hi = series["stat_min_n"][label][1], series["stat_max_n"][label][1]
+                ax.fill_between(v, lo, hi, color=line.get_color(), alpha=0.12)
+            if key == "sigma_n":
+                ax.plot(v, 0.3 * series["fm_n"][label][1], ls="--", lw=0.8, color=line.get_color())
+        if key == "fm_n":
+            ax.fill_between([], [], [], color="0.6", alpha=0.3, label="Fm - 3 sigma .. Fm + 3 sigma")
+            ax.axhline(0.0, color="0.5", lw=0.6)
+        if key == "sigma_n":
+            ax.plot([], [], ls="--", lw=0.8, color="0.4", label="0.3 Fm (a common target)")
+        ax.set_title(f"{name + ': ' if name else ''}{ylabel.split(' [')[0]} against speed")
+        ax.set_xlabel("speed [km/h]")
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+        path = Path(directory) / file
+        fig.tight_layout()
+        fig.savefig(path)
+        plt.close(fig)
+        paths.append(path)
     return paths

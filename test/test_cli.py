@@ -294,11 +294,15 @@ def test_set_refuses_bad_keys_and_values_in_one_line(small_config):
 
 def test_set_plots_go_to_a_directory_per_variant(small_config, tmp_path):
     out = tmp_path / 'plots'
-    result = catenary('run', '--config', small_config, '--speed', 150, '--plot', out,
+    result = catenary('run', '--config', small_config, '--speed', 150, 200, '--plot', out,
                       '--set', 'contact_wire.tension_n=18000,22000')
     assert result.returncode == 0, result.stderr
     for variant in ('contact_wire.tension_n=18000', 'contact_wire.tension_n=22000'):
-        assert (out / variant / 'contact_force_150kmh.png').read_bytes().startswith(b'\x89PNG'), variant
+        for v in (150, 200):
+            assert (out / variant / f'contact_force_{v}kmh.png').read_bytes().startswith(b'\x89PNG'), variant
+    # and the statistics against speed, a line per variant (like the seed's Figs. 18-20)
+    for name in ('summary_mean_force.png', 'summary_sigma.png', 'summary_contact_loss.png'):
+        assert (out / name).read_bytes().startswith(b'\x89PNG'), name
 
 
 @pytest.mark.skipif(importlib.util.find_spec('matplotlib') is not None,
