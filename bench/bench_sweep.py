@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
 import subprocess
 import sys
@@ -20,8 +19,10 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench_memory import SEED, sweep_speeds  # noqa: E402
 from node_runs import ros_environment  # noqa: E402
+from catenary_ros.core.sweep import available_cpus  # noqa: E402
 
 
 def timed_sweep(speeds: list[float], jobs: int, config: Path = SEED) -> tuple[float, list[dict]]:
@@ -50,11 +51,7 @@ def parallel_speedup(points: int = 8, pairs: int = 2, progress=None) -> dict:
                         [{k: v for k, v in r.items() if k != 'wall_s'} for r in reference]
             if progress:
                 progress(f'  sweep {i + 1}/{pairs} --jobs {jobs}: {len(rows)} rows in {wall:.1f} s')
-    try:
-        cpus = len(os.sched_getaffinity(0))
-    except AttributeError:
-        cpus = os.cpu_count()
-    return {'points': points, 'speeds_kmh': [speeds[0], speeds[-1]], 'cpus': cpus, 'pairs': pairs,
+    return {'points': points, 'speeds_kmh': [speeds[0], speeds[-1]], 'cpus': available_cpus(), 'pairs': pairs,
             'wall_s_jobs_1': serial, 'wall_s_jobs_all': parallel,
             'speedup': statistics.median(s / p for s, p in zip(serial, parallel)), 'same_rows': same}
 

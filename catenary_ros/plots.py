@@ -68,11 +68,11 @@ def plot_speed_run(run: SpeedRun, directory: Path, cutoff_hz: float = 20.0, name
     return paths
 
 
-#: (file, y label, the row key, scale) of the summary plots against speed
+#: (file, y label, the row key) of the summary plots against speed
 SUMMARY_QUANTITIES = (
-    ("summary_mean_force.png", "mean contact force Fm [N]", "fm_n", 1.0),
-    ("summary_sigma.png", "standard deviation sigma [N]", "sigma_n", 1.0),
-    ("summary_contact_loss.png", "contact loss [%]", "contact_loss_pct", 1.0),
+    ("summary_mean_force.png", "mean contact force Fm [N]", "fm_n"),
+    ("summary_sigma.png", "standard deviation sigma [N]", "sigma_n"),
+    ("summary_contact_loss.png", "contact loss [%]", "contact_loss_pct"),
 )
 
 
@@ -82,12 +82,12 @@ def summary_series(rows: list[dict], variant_of_row: list[str] | None = None) ->
     variants = variant_of_row or [""] * len(rows)
     several_pantographs = len({row["pantograph"] for row in rows}) > 1
     series: dict = {}
-    for _, _, key, scale in SUMMARY_QUANTITIES + (("", "", "stat_max_n", 1.0), ("", "", "stat_min_n", 1.0)):
+    for key in [q[2] for q in SUMMARY_QUANTITIES] + ["stat_max_n", "stat_min_n"]:
         lines: dict = {}
         for row, variant in zip(rows, variants):
             label = " ".join(part for part in (variant, several_pantographs and row["pantograph"]) if part)
             if row[key] is not None:
-                lines.setdefault(label, []).append((float(row["speed_kmh"]), scale * float(row[key])))
+                lines.setdefault(label, []).append((float(row["speed_kmh"]), float(row[key])))
         series[key] = {label: tuple(np.array(v) for v in zip(*sorted(points))) for label, points in lines.items()}
     return series
 
@@ -100,7 +100,7 @@ def plot_speed_summary(rows: list[dict], directory: Path, variant_of_row: list[s
     import matplotlib.pyplot as plt
     series = summary_series(rows, variant_of_row)
     paths = []
-    for file, ylabel, key, _ in SUMMARY_QUANTITIES:
+    for file, ylabel, key in SUMMARY_QUANTITIES:
         fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
         for label, (v, y) in series[key].items():
             line, = ax.plot(v, y, marker="o", lw=1.2, label=label or "model")

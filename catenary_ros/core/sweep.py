@@ -41,17 +41,12 @@ def available_cpus() -> int:
         return os.cpu_count() or 1
 
 
-def worker_count(jobs: int, n_speeds: int) -> int:
-    """Processes for a sweep: ``jobs`` (0: one per available CPU), never more than the speeds."""
+def worker_count(jobs: int, n_passes: int) -> int:
+    """Processes for a sweep: ``jobs`` (0: one per available CPU), never more than the passes."""
     if jobs < 0:
         raise ValueError(f"jobs must be >= 0 (0: one per CPU), got {jobs}")
     wanted = available_cpus() if jobs == 0 else jobs
-    return max(1, min(wanted, n_speeds))
-
-
-def run_speeds_iter(cfg: ModelConfig, speeds_kmh: Sequence[float], **options) -> Iterator[SpeedRun]:
-    """run_speed() for every speed, in the given order (options: run_passes_iter's)."""
-    return run_passes_iter([(cfg, v) for v in speeds_kmh], **options)
+    return max(1, min(wanted, n_passes))
 
 
 def run_passes_iter(passes: Sequence[tuple[ModelConfig, float]], *, jobs: int = 1,
