@@ -1,4 +1,5 @@
-"""A speed sweep on one process against the same sweep on every CPU (`catenary run --jobs`).
+"""A speed sweep on one process against the same sweep on every CPU (`catenary run --jobs`), and the passes
+of a sweep on one Simulation (analyses.PassRunner) against a new Simulation per pass.
 
 Design studies run many independent passes. `catenary run --speed v1 ... vN --jobs 0` runs them on one worker
 process per CPU (catenary_ros/core/sweep.py). This runs the same N-speed sweep of the seed line (config
@@ -6,7 +7,14 @@ defaults) with `--jobs 1` and `--jobs 0`, alternated in pairs, each in a child p
 (interpreter start-up, the workers' start and imports included), and reports the wall time of each, the
 speed-up (median of the pairs' ratios) and whether the two gave the same rows (everything but `wall_s`).
 
-    python bench/bench_sweep.py [--points 8] [--pairs 2] [--json FILE]
+With `--reuse`: the same speeds in this process, CPU time (time.process_time) of the passes on a new
+Simulation each (analyses.run_speed) and on one PassRunner (what `catenary run` and the sweep workers do),
+alternated in pairs: the speed-up (median of the pairs' ratios) and whether the rows are the same. `--modal`
+runs it with `numerics: {method: modal}` (the basis from the cache, made first if missing); `--element-length`
+and `--time-step` override the config's mesh and step (e.g. 1.0 and 0.002, the converged settings).
+
+    python bench/bench_sweep.py [--points 8] [--pairs 2] [--reuse [--modal] [--element-length M] [--time-step S]]
+                                [--json FILE]
 """
 from __future__ import annotations
 
@@ -22,6 +30,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench_memory import SEED, sweep_speeds  # noqa: E402
 from node_runs import ros_environment  # noqa: E402
+from catenary_ros.core.analyses import PassRunner, run_speed  # noqa: E402
+from catenary_ros.core.config import load_model_config  # noqa: E402
 from catenary_ros.core.sweep import available_cpus  # noqa: E402
 
 
@@ -56,13 +66,54 @@ def parallel_speedup(points: int = 8, pairs: int = 2, progress=None) -> dict:
             'speedup': statistics.median(s / p for s, p in zip(serial, parallel)), 'same_rows': same}
 
 
+def _rows(runs) -> list[dict]:
+    return [{k: v for k, v in r.items() if k != 'wall_s'} for run in runs for r in run.rows]
+
+
+def reuse_speedup(points: int = 8, pairs: int = 2, modal: bool = False, element_length_m: float | None = None,
+                  time_step_s: float | None = None, progress=None) -> dict:
+    cfg = load_model_config(SEED)
+    if modal:
+        cfg = cfg.with_numerics(method='modal')
+    speeds = sweep_speeds(points, 200.0, 300.0)
+    options = dict(element_length_m=element_length_m, time_step_s=time_step_s)
+    PassRunner().simulation(cfg, speeds[0], **options)  # (a modal basis is made and cached here, not timed)
+    new_each, reused, same = [], [], True
+    for i in range(pairs):
+        t0 = time.process_time()
+        fresh = [run_speed(cfg, v, **options) for v in speeds]
+        new_each.append(time.process_time() - t0)
+        t0 = time.process_time()
+        runner = PassRunner()
+        kept = [runner.run(cfg, v, **options) for v in speeds]
+        reused.append(time.process_time() - t0)
+        same &= _rows(kept) == _rows(fresh)
+        if progress:
+            progress(f'  passes {i + 1}/{pairs}: new Simulation each {new_each[-1]:.2f} s, '
+                     f'one PassRunner {reused[-1]:.2f} s CPU')
+    return {'points': points, 'speeds_kmh': [speeds[0], speeds[-1]], 'method': cfg.numerics.method,
+            'element_length_m': element_length_m or cfg.simulation.element_length_m,
+            'time_step_s': time_step_s or cfg.simulation.time_step_s,
+            'pairs': pairs, 'cpu_s_new_simulation_each': new_each, 'cpu_s_pass_runner': reused,
+            'speedup': statistics.median(a / b for a, b in zip(new_each, reused)), 'same_rows': same}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--points', type=int, default=8)
     parser.add_argument('--pairs', type=int, default=2)
+    parser.add_argument('--reuse', action='store_true', help='one PassRunner against a new Simulation per pass')
+    parser.add_argument('--modal', action='store_true', help='with --reuse: the modal method')
+    parser.add_argument('--element-length', type=float, help='with --reuse: mesh [m] (default: the config\'s)')
+    parser.add_argument('--time-step', type=float, help='with --reuse: step [s] (default: the config\'s)')
     parser.add_argument('--json', metavar='FILE', help='also write the result here')
     args = parser.parse_args(argv)
-    result = parallel_speedup(args.points, args.pairs, progress=lambda t: print(t, file=sys.stderr, flush=True))
+    if (args.modal or args.element_length or args.time_step) and not args.reuse:
+        parser.error('--modal, --element-length and --time-step go with --reuse')
+    log = lambda t: print(t, file=sys.stderr, flush=True)  # noqa: E731
+    result = (reuse_speedup(args.points, args.pairs, args.modal, args.element_length, args.time_step, progress=log)
+              if args.reuse
+              else parallel_speedup(args.points, args.pairs, progress=log))
     text = json.dumps(result, indent=2)
     print(text)
     if args.json:

@@ -19,6 +19,8 @@ run keeps what it measured):
   sweep       peak RSS of a 64-point speed sweep (`catenary run --speed ...`, bench_memory.py); full only
   sweep_parallel  an 8-speed sweep with `catenary run --jobs 1` and `--jobs 0` (a worker per CPU), alternated:
               wall-time speed-up, same rows (bench_sweep.py); full only
+  sweep_reuse the same 8 speeds in one process, a new Simulation per pass against one analyses.PassRunner
+              (what a sweep does), alternated: CPU-time speed-up, same rows (bench_sweep.py --reuse); full only
   memory      RSS of sim from start-up to the end of a 30-min continuous run (quick: the live run's)
 Keys of issue 5 at the top level of the JSON (null where a stage was skipped); the stages' own dicts below.
 See README.md, "Benchmarks".
@@ -39,9 +41,11 @@ sys.path.insert(0, str(BENCH.parent))
 from node_runs import REPO_ROOT  # noqa: E402  (also makes DDS local for this process)
 
 FULL = dict(loop_s=5.0, loop_pairs=3, live_s=300.0, memory_s=1800.0, throughput_s=20.0, throughput_pairs=3, sweep_points=64,
-            live_recording_s=60.0, live_recording_pairs=2, sweep_parallel_points=8, sweep_parallel_pairs=2)
+            live_recording_s=60.0, live_recording_pairs=2, sweep_parallel_points=8, sweep_parallel_pairs=2,
+            sweep_reuse_points=8, sweep_reuse_pairs=2)
 QUICK = dict(loop_s=2.0, loop_pairs=1, live_s=30.0, memory_s=0.0, throughput_s=4.0, throughput_pairs=2, sweep_points=0,
-             live_recording_s=5.0, live_recording_pairs=1, sweep_parallel_points=0, sweep_parallel_pairs=0)
+             live_recording_s=5.0, live_recording_pairs=1, sweep_parallel_points=0, sweep_parallel_pairs=0,
+             sweep_reuse_points=0, sweep_reuse_pairs=0)
 
 
 def machine() -> dict:
@@ -142,6 +146,7 @@ def summary_keys(r: dict) -> dict:
         'sweep_peak_rss_mb': _get(r.get('sweep'), 'peak_rss_mb'),
         'sweep_parallel_speedup': _get(r.get('sweep_parallel'), 'speedup'),
         'sweep_parallel_cpus': _get(r.get('sweep_parallel'), 'cpus'),
+        'sweep_reuse_speedup': _get(r.get('sweep_reuse'), 'speedup'),
     }
 
 
@@ -191,6 +196,8 @@ def table(results: dict) -> str:
         ('64-point sweep peak RSS [MB]', _fmt(k['sweep_peak_rss_mb'], '.0f'), ''),
         (f'sweep wall-time speed-up, --jobs 0 ({_fmt(k.get("sweep_parallel_cpus"), "d")} CPUs) over --jobs 1',
          _fmt(k.get('sweep_parallel_speedup'), '.2f'), ''),
+        ('sweep CPU-time speed-up, passes on one Simulation over a new one each', _fmt(k.get('sweep_reuse_speedup'), '.2f'),
+         ''),
     ]
     width = max(len(r[0]) for r in rows)
     lines = [f'{"measurement":<{width}}  {"value":>22}  target', '-' * (width + 40)]
@@ -202,7 +209,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--quick', action='store_true', help='short version (about a minute or two)')
     parser.add_argument('--json', default=str(BENCH / 'results.json'))
-    parser.add_argument('--skip', nargs='*', default=[], choices=['core', 'loop', 'throughput', 'live', 'live_recording', 'sweep', 'sweep_parallel', 'memory'],
+    parser.add_argument('--skip', nargs='*', default=[], choices=['core', 'loop', 'throughput', 'live', 'live_recording', 'sweep', 'sweep_parallel', 'sweep_reuse', 'memory'],
                         help='stages to leave out (their keys are null, unless --reuse has them)')
     parser.add_argument('--reuse', metavar='JSON',
                         help='a previous results file: skipped stages are taken from it (marked in "reused")')
@@ -270,6 +277,9 @@ def main(argv=None) -> int:
     if plan['sweep_parallel_points']:
         stage('sweep_parallel', lambda: bench_sweep.parallel_speedup(plan['sweep_parallel_points'],
                                                                      plan['sweep_parallel_pairs'], progress=_log))
+    if plan['sweep_reuse_points']:
+        stage('sweep_reuse', lambda: bench_sweep.reuse_speedup(plan['sweep_reuse_points'], plan['sweep_reuse_pairs'],
+                                                               progress=_log))
     if plan['memory_s']:
         stage('memory', lambda: bench_live.live_run(plan['memory_s'], probe=False, jitter_reference=False,
                                                     rss_every_s=30.0, progress=_log))

@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 import yaml
 
-from catenary_ros.core.analyses import (RESULT_KEYS, StaticSolver, moving_load_response, run_speed, run_speeds,
+from catenary_ros.core.analyses import (RESULT_KEYS, PassRunner, StaticSolver, moving_load_response, run_speed,
+                                        run_speeds,
                                         static_deflection, stiffness_along_span, wave_speed_relation)
 from catenary_ros.core.config import load_model_config, parse_model_config
 from catenary_ros.core.simulation import Simulation
@@ -231,6 +232,52 @@ def test_two_pantographs_200m_apart_on_the_seed_line(seed_cfg):
         assert tuple(r) == RESULT_KEYS and r['n_samples'] > 0
         assert 0.0 <= r['contact_loss_pct'] <= 100.0
     assert trail['sigma_n'] > 1.2 * lead['sigma_n']
+
+
+def _without_wall(run):
+    return [{k: v for k, v in r.items() if k != 'wall_s'} for r in run.rows]
+
+
+def assert_passes_reuse_their_simulation(cfg, speeds):
+    """A PassRunner's passes are those of new Simulations, bit for bit (rows and histories), and the passes of
+    one model share one Simulation."""
+    runner = PassRunner()
+    kept = None
+    for v in speeds:
+        reused = runner.run(cfg, v)
+        sim = runner.simulation(cfg, v)  # (a reset: the next run resets again)
+        assert kept is None or sim is kept
+        kept = sim
+        fresh = run_speed(cfg, v)
+        assert _without_wall(reused) == _without_wall(fresh), v
+        for name, history in fresh.histories.items():
+            for key, values in history.items():
+                np.testing.assert_array_equal(reused.histories[name][key], values, err_msg=f'{v} {name} {key}')
+
+
+def test_passes_of_one_model_reuse_the_simulation_and_give_the_same_rows():
+    # 300 and 330 km/h on the short line have slack droppers and contact loss: the reset must clear them
+    cfg = parse_model_config(small_line(), 'small.yaml')
+    assert_passes_reuse_their_simulation(cfg, [300.0, 200.0, 330.0, 300.0])
+    fresh = run_speed(cfg, 330.0)
+    assert fresh.rows[0]['contact_loss_pct'] > 0.0
+
+
+def test_passes_of_two_pantographs_reuse_the_simulation_and_give_the_same_rows():
+    cfg = parse_model_config(two_pantographs(small_line(), 60.0), 'two.yaml')
+    assert_passes_reuse_their_simulation(cfg, [250.0, 300.0])
+
+
+def test_a_pass_runner_builds_a_new_simulation_for_another_model_mesh_or_step():
+    cfg = parse_model_config(small_line(n_spans=3), 'small.yaml')
+    other = parse_model_config(small_line(n_spans=3, contact_wire__tension_n=23000.0), 'tauter.yaml')
+    runner = PassRunner()
+    first = runner.simulation(cfg, 200.0)
+    assert runner.simulation(parse_model_config(small_line(n_spans=3), 'small.yaml'), 250.0) is first  # an equal one
+    assert runner.simulation(other, 200.0) is not first
+    assert runner.simulation(other, 200.0, time_step_s=0.002).dt == 0.002
+    assert runner.simulation(other, 200.0, element_length_m=0.5).model.n_free > first.model.n_free
+    assert runner.run(other, 200.0).rows[0]['sigma_n'] != runner.run(cfg, 200.0).rows[0]['sigma_n']
 
 
 def test_sweep_worker_count():

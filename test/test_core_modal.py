@@ -156,6 +156,12 @@ def test_modal_simulation_interface_reset_and_cache(tmp_path, monkeypatch):
         Simulation(cfg, continuous=True)
 
 
+def test_modal_passes_reuse_the_simulation_and_give_the_same_rows():
+    from test_core_analyses import assert_passes_reuse_their_simulation
+    cfg = parse_model_config(line(numerics={"method": "modal", "modal_cutoff_hz": 60.0}), "modal.yaml")
+    assert_passes_reuse_their_simulation(cfg, [300.0, 200.0, 330.0])
+
+
 @pytest.mark.parametrize("numerics, key, message", [
     ({"method": "reduced"}, "numerics.method", "must be one of direct, modal"),
     ({"method": "modal", "modal_cutoff_hz": -5}, "numerics.modal_cutoff_hz", "must be >"),

@@ -255,32 +255,64 @@ class SpeedRun:
     warnings: tuple
 
 
+class PassRunner:
+    """Runs passes (``run``), keeping the last pass's Simulation for the next pass of the same model, mesh and
+    step: the next speed is set_speed() + reset() on it instead of a new Simulation. What is kept belongs to
+    the model, not to the speed (the assembled matrices and their factor, the contact elements and slack sets
+    built so far, a modal basis), and reset() returns every state to t = 0, so a pass gives the same rows,
+    bit for bit, as on a new Simulation (test_core_analyses.py); a sweep saves the construction (0.06-0.3 s
+    a pass) and the contact elements' solves. Only one Simulation is kept, so memory stays that of one pass."""
+
+    def __init__(self):
+        self._key: tuple | None = None
+        self._sim: Simulation | None = None
+
+    def simulation(self, cfg: ModelConfig, speed_kmh: float, time_step_s: float | None = None,
+                   element_length_m: float | None = None) -> Simulation:
+        """A Simulation of ``cfg`` at t = 0 and ``speed_kmh`` (the kept one when it is of the same model)."""
+        key = (time_step_s, element_length_m)
+        if self._sim is not None and self._key[1:] == key and (self._key[0] is cfg or self._key[0] == cfg):
+            self._sim.set_speed(speed_kmh)
+            self._sim.reset()
+        else:
+            self._sim = None  # (the old one's memory is free before the new one is built)
+            self._sim = Simulation(cfg, speed_kmh=speed_kmh, time_step_s=time_step_s, end="window",
+                                   element_length_m=element_length_m)
+            self._key = (cfg,) + key
+        return self._sim
+
+    def run(self, cfg: ModelConfig, speed_kmh: float, *, time_step_s: float | None = None,
+            element_length_m: float | None = None) -> SpeedRun:
+        """One coupled pass at ``speed_kmh`` until every pantograph has passed the
+        analysed window; EN 50318 statistics per pantograph."""
+        warnings = tuple(cfg.validate_speed(speed_kmh))
+        start = time.perf_counter()
+        sim = self.simulation(cfg, speed_kmh, time_step_s, element_length_m)
+        while not sim.finished:
+            sim.step()
+        wall = time.perf_counter() - start
+        rows, histories = [], {}
+        for k, (name, stats) in enumerate(zip(sim.pantograph_names, sim.statistics())):
+            if stats is None:
+                raise ValueError(f"pantograph {name!r} has too few samples in the analysed window "
+                                 f"{sim.window_m[0]:g}-{sim.window_m[1]:g} m at {speed_kmh:g} km/h")
+            row = {"speed_kmh": float(speed_kmh), "pantograph": name, **stats.to_dict(),
+                   "steps": int(sim.step_index), "wall_s": wall}
+            rows.append({key: row[key] for key in RESULT_KEYS})
+            histories[name] = sim.history(k)
+        return SpeedRun(speed_kmh=float(speed_kmh), rows=rows, histories=histories, window_m=tuple(sim.window_m),
+                        support_x_m=tuple(cfg.line.support_positions_m), warnings=warnings)
+
+
 def run_speed(cfg: ModelConfig, speed_kmh: float, *, time_step_s: float | None = None,
               element_length_m: float | None = None) -> SpeedRun:
-    """One coupled pass at ``speed_kmh`` until every pantograph has passed the
-    analysed window; EN 50318 statistics per pantograph."""
-    warnings = tuple(cfg.validate_speed(speed_kmh))
-    start = time.perf_counter()
-    sim = Simulation(cfg, speed_kmh=speed_kmh, time_step_s=time_step_s, end="window",
-                     element_length_m=element_length_m)
-    while not sim.finished:
-        sim.step()
-    wall = time.perf_counter() - start
-    rows, histories = [], {}
-    for k, (name, stats) in enumerate(zip(sim.pantograph_names, sim.statistics())):
-        if stats is None:
-            raise ValueError(f"pantograph {name!r} has too few samples in the analysed window "
-                             f"{sim.window_m[0]:g}-{sim.window_m[1]:g} m at {speed_kmh:g} km/h")
-        row = {"speed_kmh": float(speed_kmh), "pantograph": name, **stats.to_dict(),
-               "steps": int(sim.step_index), "wall_s": wall}
-        rows.append({key: row[key] for key in RESULT_KEYS})
-        histories[name] = sim.history(k)
-    return SpeedRun(speed_kmh=float(speed_kmh), rows=rows, histories=histories, window_m=tuple(sim.window_m),
-                    support_x_m=tuple(cfg.line.support_positions_m), warnings=warnings)
+    """One coupled pass at ``speed_kmh`` on a new Simulation (PassRunner.run)."""
+    return PassRunner().run(cfg, speed_kmh, time_step_s=time_step_s, element_length_m=element_length_m)
 
 
 def run_speeds(cfg: ModelConfig, speeds_kmh: Sequence[float], *, time_step_s: float | None = None,
                element_length_m: float | None = None) -> list[dict]:
-    """Result dicts (RESULT_KEYS) per pantograph and speed, speeds in the given order."""
+    """Result dicts (RESULT_KEYS) per pantograph and speed, speeds in the given order (one PassRunner)."""
+    runner = PassRunner()
     return [row for v in speeds_kmh
-            for row in run_speed(cfg, v, time_step_s=time_step_s, element_length_m=element_length_m).rows]
+            for row in runner.run(cfg, v, time_step_s=time_step_s, element_length_m=element_length_m).rows]

@@ -488,7 +488,7 @@ class Simulation:
         # behind it, off the line, and join it at x = 0 (in continuous mode the
         # whole train starts on the line).
         self._travel_m = self.cfg.simulation.start_position_m + (float(self._offsets.max()) if self.continuous else 0.0)
-        self._elements.clear()
+        # (the contact elements stay: they belong to the mesh and the step, not to the pass)
         n, nd = m.n_free, len(self._dropper_k)
         self._set_actuator(0.0)
         self._slack = np.zeros(nd, dtype=bool)

@@ -15,6 +15,10 @@ Why it is built this way:
 - The modal method's bases (one per model of the sweep) are made and cached
   on disk by the workers first, one each, so that the passes read them
   instead of each running the same eigen-solve.
+- Each process runs its passes on one analyses.PassRunner: a pass of the same
+  model as the process's previous one reuses its Simulation (same rows, no
+  construction). Passes are handed out in order, and a sweep's passes are
+  model by model, so most passes of a worker follow one of the same model.
 """
 from __future__ import annotations
 
@@ -25,7 +29,7 @@ import os
 import signal
 from typing import Iterator, Sequence
 
-from .analyses import SpeedRun, run_speed
+from .analyses import PassRunner, SpeedRun
 from .catenary import CatenaryModel
 from .config import ModelConfig
 from .modal import modal_basis, modal_cache_dir
@@ -56,8 +60,9 @@ def run_passes_iter(passes: Sequence[tuple[ModelConfig, float]], *, jobs: int = 
     task = functools.partial(_run_one, time_step_s, element_length_m)
     n = worker_count(jobs, len(passes))
     if n == 1:
+        runner = PassRunner()
         for p in passes:
-            yield task(p)
+            yield _run_one(time_step_s, element_length_m, p, runner)
         return
     if "forkserver" in multiprocessing.get_all_start_methods():
         context = multiprocessing.get_context("forkserver")
@@ -65,7 +70,7 @@ def run_passes_iter(passes: Sequence[tuple[ModelConfig, float]], *, jobs: int = 
     else:
         context = multiprocessing.get_context("spawn")
     with _single_threaded_blas():  # the workers' (and the forkserver's) environment
-        pool = context.Pool(n, initializer=_ignore_sigint)
+        pool = context.Pool(n, initializer=_start_worker)
     try:
         bases = _distinct(cfg for cfg, _ in passes if cfg.numerics.method == "modal")
         if bases and modal_cache_dir() is not None:  # (no cache: every pass computes its own, as ever)
@@ -79,9 +84,14 @@ def run_passes_iter(passes: Sequence[tuple[ModelConfig, float]], *, jobs: int = 
         pool.join()
 
 
-def _run_one(time_step_s, element_length_m, config_and_speed: tuple[ModelConfig, float]) -> SpeedRun:
+#: a worker process's PassRunner (made by _start_worker)
+_worker_runner: PassRunner | None = None
+
+
+def _run_one(time_step_s, element_length_m, config_and_speed: tuple[ModelConfig, float],
+             runner: PassRunner | None = None) -> SpeedRun:
     cfg, speed_kmh = config_and_speed
-    return run_speed(cfg, speed_kmh, time_step_s=time_step_s, element_length_m=element_length_m)
+    return (runner or _worker_runner).run(cfg, speed_kmh, time_step_s=time_step_s, element_length_m=element_length_m)
 
 
 def _distinct(configs) -> list[ModelConfig]:
@@ -92,8 +102,10 @@ def _distinct(configs) -> list[ModelConfig]:
     return unique
 
 
-def _ignore_sigint() -> None:
+def _start_worker() -> None:
+    global _worker_runner
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _worker_runner = PassRunner()
 
 
 @contextlib.contextmanager
