@@ -2,7 +2,7 @@
 
     export AMENT_PREFIX_PATH=/work/venv
     /work/venv/bin/python bench/run.py            # full: ~50 min (a 5-min live run, 4 1-min live runs, a 30-min memory run)
-    /work/venv/bin/python bench/run.py --quick    # ~1-2 min: shorter runs, no sweep
+    /work/venv/bin/python bench/run.py --quick    # < 1 min (~45 s): short runs, no loop stage, no sweep
 
 Stages, in this order (each one alone on the machine; results.json is rewritten after each, so an interrupted
 run keeps what it measured):
@@ -43,8 +43,9 @@ from node_runs import REPO_ROOT  # noqa: E402  (also makes DDS local for this pr
 FULL = dict(loop_s=5.0, loop_pairs=3, live_s=300.0, memory_s=1800.0, throughput_s=20.0, throughput_pairs=3, sweep_points=64,
             live_recording_s=60.0, live_recording_pairs=2, sweep_parallel_points=8, sweep_parallel_pairs=2,
             sweep_reuse_points=8, sweep_reuse_pairs=2)
-QUICK = dict(loop_s=2.0, loop_pairs=1, live_s=30.0, memory_s=0.0, throughput_s=4.0, throughput_pairs=2, sweep_points=0,
-             live_recording_s=5.0, live_recording_pairs=1, sweep_parallel_points=0, sweep_parallel_pairs=0,
+#: within a minute (issue 5): no loop stage (its comparison needs seconds per run to mean anything), short runs
+QUICK = dict(loop_s=0.0, loop_pairs=0, live_s=15.0, memory_s=0.0, throughput_s=2.0, throughput_pairs=1, sweep_points=0,
+             live_recording_s=2.0, live_recording_pairs=1, sweep_parallel_points=0, sweep_parallel_pairs=0,
              sweep_reuse_points=0, sweep_reuse_pairs=0)
 
 
@@ -207,7 +208,7 @@ def table(results: dict) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--quick', action='store_true', help='short version (about a minute or two)')
+    parser.add_argument('--quick', action='store_true', help='short version (under a minute)')
     parser.add_argument('--json', default=str(BENCH / 'results.json'))
     parser.add_argument('--skip', nargs='*', default=[], choices=['core', 'loop', 'throughput', 'live', 'live_recording', 'sweep', 'sweep_parallel', 'sweep_reuse', 'memory'],
                         help='stages to leave out (their keys are null, unless --reuse has them)')
@@ -266,7 +267,8 @@ def main(argv=None) -> int:
         return r
 
     stage('core', core)
-    stage('loop', lambda: bench_loop_overhead.run(plan['loop_s'], plan['loop_pairs']))
+    if plan['loop_s']:
+        stage('loop', lambda: bench_loop_overhead.run(plan['loop_s'], plan['loop_pairs']))
     stage('throughput', lambda: bench_live.throughput(plan['throughput_s'], plan['throughput_pairs'],
                                                       progress=_log))
     stage('live', lambda: bench_live.live_run(plan['live_s'], progress=_log))
