@@ -58,6 +58,24 @@ def test_actuator_force_raises_contact_force(coarse):
         pushed.step(float("nan"))
 
 
+def test_actuator_forces_as_a_list_act_like_the_number_and_bad_ones_keep_the_old_command(coarse):
+    """The sim node passes a list every step (the repeated one is kept without being rebuilt): the same
+    contact forces as the number, a changed list acts at once, and a NaN list is refused, the old force kept."""
+    as_number, as_list = Simulation(coarse, speed_kmh=200.0), Simulation(coarse, speed_kmh=200.0)
+    for k in range(600):
+        force = 0.0 if k < 200 else (30.0 if k < 400 else 10.0)
+        a, b = as_number.step(force), as_list.step([force])
+        assert a.pantographs[0].contact_force_n == b.pantographs[0].contact_force_n, k
+        assert b.pantographs[0].actuator_force_n == force
+    for bad in ([float("nan")], (float("inf"),), [1.0, 2.0]):
+        with pytest.raises(ValueError):
+            as_list.step(bad)
+        a, b = as_number.step(10.0), as_list.step([10.0])
+        assert b.pantographs[0].actuator_force_n == 10.0
+        assert a.pantographs[0].contact_force_n == b.pantographs[0].contact_force_n
+    assert as_list.step((10.0,)).pantographs[0].contact_force_n == as_number.step(10.0).pantographs[0].contact_force_n
+
+
 def test_set_speed_is_validated_and_keeps_old_value(coarse):
     sim = Simulation(coarse, speed_kmh=250.0)
     with pytest.raises(ValueError, match="wave speed"):

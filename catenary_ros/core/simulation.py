@@ -264,6 +264,8 @@ class Simulation:
     """
     #: the number the current actuator command came as (None: none yet, or it came as an array)
     _actuator_scalar: float | None = None
+    #: the current actuator forces as floats (None: none yet)
+    _actuator_list: list | None = None
 
     def __new__(cls, cfg: ModelConfig | None = None, *args, **kwargs):
         # ``numerics: {method: modal}`` in the config: the reduced formulation
@@ -643,8 +645,9 @@ class Simulation:
 
     def _set_actuator(self, actuator_forces_n) -> None:
         """The step's actuator force on every pantograph (validated; the old one is kept on error). The same
-        number as the step before keeps _actuator and the fast path's _known_forces as they are; anything
-        else replaces _actuator and clears _known_forces (made again by _pantograph_predictor_fast)."""
+        number(s) as the step before, as a number or as a list or tuple (what the sim node passes every step),
+        keep _actuator and the fast path's _known_forces as they are: ~4 us of a step otherwise. Anything else
+        replaces _actuator and clears _known_forces (made again by _pantograph_predictor_fast)."""
         if isinstance(actuator_forces_n, (float, int)):
             if actuator_forces_n == self._actuator_scalar:  # (NaN never equals it)
                 return
@@ -652,11 +655,14 @@ class Simulation:
                 raise ValueError("actuator forces must be finite")
             act, scalar = np.full(len(self._offset_list), float(actuator_forces_n)), actuator_forces_n
         else:
+            if isinstance(actuator_forces_n, (list, tuple)) and list(actuator_forces_n) == self._actuator_list:
+                return  # (the stored list is finite, and a NaN never equals a number)
             act = np.array(np.broadcast_to(np.asarray(actuator_forces_n, dtype=float), (self.n_pantographs,)))
             if not np.all(np.isfinite(act)):
                 raise ValueError("actuator forces must be finite")
             scalar = None
         self._actuator, self._actuator_scalar, self._known_forces = act, scalar, None
+        self._actuator_list = act.tolist()
 
     def _pantograph_predictor(self) -> tuple[np.ndarray, np.ndarray]:
         """The pantographs' state at t[n+1] without the new contact forces, and
