@@ -268,6 +268,20 @@ def test_passes_of_two_pantographs_reuse_the_simulation_and_give_the_same_rows()
     assert_passes_reuse_their_simulation(cfg, [250.0, 300.0])
 
 
+def test_a_pass_after_a_failed_one_is_that_of_a_new_simulation():
+    """Downforce that only at 300 km/h pulls the pantograph off the wire: that pass fails in the middle of the
+    reset (its static start), and the next pass on the same Simulation is still the one of a new Simulation."""
+    d = small_line(n_spans=3)
+    d['pantograph']['masses'][1]['aero_uplift'] = {'quadratic_n_s2_m2': -0.02}
+    cfg = parse_model_config(d, 'downforce.yaml')
+    runner = PassRunner()
+    first = runner.run(cfg, 100.0)
+    with pytest.raises(ValueError, match='does not reach the wire'):
+        runner.run(cfg, 300.0)
+    again = runner.run(cfg, 100.0)
+    assert _without_wall(again) == _without_wall(first) == _without_wall(run_speed(cfg, 100.0))
+
+
 def test_a_pass_runner_builds_a_new_simulation_for_another_model_mesh_or_step():
     cfg = parse_model_config(small_line(n_spans=3), 'small.yaml')
     other = parse_model_config(small_line(n_spans=3, contact_wire__tension_n=23000.0), 'tauter.yaml')
