@@ -292,7 +292,7 @@ class _SlackSet:
         self.index, self.size = idx, len(idx)
         self.d_rows = d_rows = np.ascontiguousarray(sim._D[idx])       # D_S (|S| x nm)
         self.load_g = np.ascontiguousarray((d_rows * sim._w0).T)        # (nm x |S|): q += load_g s
-        self.dmod = np.ascontiguousarray(sim._D @ self.load_g)           # (nd x |S|)
+        self.dmod = np.ascontiguousarray(sim._dropper_gram[:, idx])     # (nd x |S|): D g D_S^T
         self.dres = np.ascontiguousarray(sim.basis.r_drop_d[:, idx])     # (nd x |S|)
         # s_S = t_S + (kk dmod + k dres)_SS s_S (+ the contact terms): B = I - that block
         block = np.eye(self.size) - (sim._dropper_kk[idx, None] * self.dmod[idx]
@@ -351,6 +351,9 @@ class ModalSimulation(Simulation):
         self._r_sup_c = basis.r_sup_c.reshape(2 * nn, -1)
         self._md, self._cd = m.dropper_messenger_dof, m.dropper_contact_dof
         self._D = np.ascontiguousarray(basis.phi[self._md] - basis.phi[self._cd])  # dropper elongations: D q
+        # D g D^T: modal elongation of every dropper per unit correction at each one, once (90 x 90), so that a
+        # new slack set takes its columns instead of a product with all the modes (~0.3 ms, ~300 sets a pass)
+        self._dropper_gram = np.ascontiguousarray((self._D * g) @ self._D.T)
         sdof = m.support_contact_dof
         self._phi_sup = np.zeros((len(sdof), basis.n_modes))
         self._phi_sup[sdof >= 0] = basis.phi[sdof[sdof >= 0]]
