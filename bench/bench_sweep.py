@@ -47,6 +47,11 @@ def timed_sweep(speeds: list[float], jobs: int, config: Path = SEED) -> tuple[fl
     return wall, [json.loads(line) for line in done.stdout.splitlines() if line.startswith('{')]
 
 
+def _without_wall(rows: list[dict]) -> list[dict]:
+    """The rows without their wall time, which two runs never share."""
+    return [{k: v for k, v in r.items() if k != 'wall_s'} for r in rows]
+
+
 def parallel_speedup(points: int = 8, pairs: int = 2, progress=None) -> dict:
     speeds = sweep_speeds(points, 200.0, 300.0)
     serial, parallel, same = [], [], True
@@ -57,17 +62,12 @@ def parallel_speedup(points: int = 8, pairs: int = 2, progress=None) -> dict:
             if jobs == 1:
                 reference = rows
             else:
-                same &= [{k: v for k, v in r.items() if k != 'wall_s'} for r in rows] == \
-                        [{k: v for k, v in r.items() if k != 'wall_s'} for r in reference]
+                same &= _without_wall(rows) == _without_wall(reference)
             if progress:
                 progress(f'  sweep {i + 1}/{pairs} --jobs {jobs}: {len(rows)} rows in {wall:.1f} s')
     return {'points': points, 'speeds_kmh': [speeds[0], speeds[-1]], 'cpus': available_cpus(), 'pairs': pairs,
             'wall_s_jobs_1': serial, 'wall_s_jobs_all': parallel,
             'speedup': statistics.median(s / p for s, p in zip(serial, parallel)), 'same_rows': same}
-
-
-def _rows(runs) -> list[dict]:
-    return [{k: v for k, v in r.items() if k != 'wall_s'} for run in runs for r in run.rows]
 
 
 def reuse_speedup(points: int = 8, pairs: int = 2, modal: bool = False, element_length_m: float | None = None,
@@ -87,7 +87,8 @@ def reuse_speedup(points: int = 8, pairs: int = 2, modal: bool = False, element_
         runner = PassRunner()
         kept = [runner.run(cfg, v, **options) for v in speeds]
         reused.append(time.process_time() - t0)
-        same &= _rows(kept) == _rows(fresh)
+        same &= _without_wall([r for run in kept for r in run.rows]) == \
+                _without_wall([r for run in fresh for r in run.rows])
         if progress:
             progress(f'  passes {i + 1}/{pairs}: new Simulation each {new_each[-1]:.2f} s, '
                      f'one PassRunner {reused[-1]:.2f} s CPU')

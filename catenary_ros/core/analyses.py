@@ -270,15 +270,15 @@ class PassRunner:
     def simulation(self, cfg: ModelConfig, speed_kmh: float, time_step_s: float | None = None,
                    element_length_m: float | None = None) -> Simulation:
         """A Simulation of ``cfg`` at t = 0 and ``speed_kmh`` (the kept one when it is of the same model)."""
-        key = (time_step_s, element_length_m)
-        if self._sim is not None and self._key[1:] == key and (self._key[0] is cfg or self._key[0] == cfg):
+        key = (cfg, time_step_s, element_length_m)
+        if self._sim is not None and key == self._key:
             self._sim.set_speed(speed_kmh)
             self._sim.reset()
         else:
             self._sim = None  # (the old one's memory is free before the new one is built)
             self._sim = Simulation(cfg, speed_kmh=speed_kmh, time_step_s=time_step_s, end="window",
                                    element_length_m=element_length_m)
-            self._key = (cfg,) + key
+            self._key = key
         return self._sim
 
     def run(self, cfg: ModelConfig, speed_kmh: float, *, time_step_s: float | None = None,

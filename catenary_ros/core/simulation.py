@@ -262,9 +262,7 @@ class Simulation:
     in the config the constructor returns a modal.ModalSimulation (the same
     interface, the reduced formulation).
     """
-    #: the number the current actuator command came as (None: none yet, or it came as an array)
-    _actuator_scalar: float | None = None
-    #: the current actuator forces as floats (None: none yet)
+    #: the current actuator forces as floats, one per pantograph (None: none yet); _actuator as an array
     _actuator_list: list | None = None
 
     def __new__(cls, cfg: ModelConfig | None = None, *args, **kwargs):
@@ -645,24 +643,19 @@ class Simulation:
 
     def _set_actuator(self, actuator_forces_n) -> None:
         """The step's actuator force on every pantograph (validated; the old one is kept on error). The same
-        number(s) as the step before, as a number or as a list or tuple (what the sim node passes every step),
-        keep _actuator and the fast path's _known_forces as they are: ~4 us of a step otherwise. Anything else
+        numbers as the step before, as one number or as a list or tuple (what the sim node passes every step),
+        keep _actuator and the fast path's _known_forces as they are: ~8 us of a step otherwise. Anything else
         replaces _actuator and clears _known_forces (made again by _pantograph_predictor_fast)."""
         if isinstance(actuator_forces_n, (float, int)):
-            if actuator_forces_n == self._actuator_scalar:  # (NaN never equals it)
-                return
-            if not math.isfinite(actuator_forces_n):
-                raise ValueError("actuator forces must be finite")
-            act, scalar = np.full(len(self._offset_list), float(actuator_forces_n)), actuator_forces_n
+            same = [actuator_forces_n] * len(self._offset_list) == self._actuator_list
         else:
-            if isinstance(actuator_forces_n, (list, tuple)) and list(actuator_forces_n) == self._actuator_list:
-                return  # (the stored list is finite, and a NaN never equals a number)
-            act = np.array(np.broadcast_to(np.asarray(actuator_forces_n, dtype=float), (self.n_pantographs,)))
-            if not np.all(np.isfinite(act)):
-                raise ValueError("actuator forces must be finite")
-            scalar = None
-        self._actuator, self._actuator_scalar, self._known_forces = act, scalar, None
-        self._actuator_list = act.tolist()
+            same = isinstance(actuator_forces_n, (list, tuple)) and list(actuator_forces_n) == self._actuator_list
+        if same:  # (the stored forces are finite, and a NaN never equals a number)
+            return
+        act = np.array(np.broadcast_to(np.asarray(actuator_forces_n, dtype=float), (self.n_pantographs,)))
+        if not np.all(np.isfinite(act)):
+            raise ValueError("actuator forces must be finite")
+        self._actuator, self._actuator_list, self._known_forces = act, act.tolist(), None
 
     def _pantograph_predictor(self) -> tuple[np.ndarray, np.ndarray]:
         """The pantographs' state at t[n+1] without the new contact forces, and
@@ -731,7 +724,7 @@ class Simulation:
         """_pantograph_predictor() as one product with [Phi B1 B0]."""
         if self._known_forces is None:  # (cleared by a new actuator command or speed)
             known = self._constant_forces.copy()
-            for (b, _), a in zip(self._mass_ranges, self._actuator.tolist()):
+            for (b, _), a in zip(self._mass_ranges, self._actuator_list):
                 known[b] += a
             self._known_forces = known
         f_known = self._known_forces.copy()
@@ -962,7 +955,7 @@ class Simulation:
         samples = []
         history = self._history
         row = history.next_row()
-        forces, actuators = self._contact_force.tolist(), self._actuator.tolist()
+        forces, actuators = self._contact_force.tolist(), self._actuator_list
         for k, (name, (b, t)) in enumerate(zip(self.pantograph_names, self._mass_ranges)):
             c = self._contacts[k]
             uplift = self._uplift(k, c)

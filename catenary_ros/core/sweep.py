@@ -57,12 +57,11 @@ def run_passes_iter(passes: Sequence[tuple[ModelConfig, float]], *, jobs: int = 
                     time_step_s: float | None = None, element_length_m: float | None = None) -> Iterator[SpeedRun]:
     """run_speed() for every (config, speed), in the given order, on ``worker_count(jobs, ...)`` processes
     (1: in this process). A pass that raises re-raises its exception here, and ends the pool."""
-    task = functools.partial(_run_one, time_step_s, element_length_m)
     n = worker_count(jobs, len(passes))
     if n == 1:
         runner = PassRunner()
-        for p in passes:
-            yield _run_one(time_step_s, element_length_m, p, runner)
+        for cfg, speed_kmh in passes:
+            yield runner.run(cfg, speed_kmh, time_step_s=time_step_s, element_length_m=element_length_m)
         return
     if "forkserver" in multiprocessing.get_all_start_methods():
         context = multiprocessing.get_context("forkserver")
@@ -75,7 +74,7 @@ def run_passes_iter(passes: Sequence[tuple[ModelConfig, float]], *, jobs: int = 
         bases = _distinct(cfg for cfg, _ in passes if cfg.numerics.method == "modal")
         if bases and modal_cache_dir() is not None:  # (no cache: every pass computes its own, as ever)
             pool.map(functools.partial(_make_modal_basis, element_length_m), bases)
-        yield from pool.imap(task, passes)
+        yield from pool.imap(functools.partial(_run_one, time_step_s, element_length_m), passes)
         pool.close()
     except BaseException:  # an error, Ctrl-C or the caller stopping early: no worker is left running
         pool.terminate()
@@ -88,10 +87,10 @@ def run_passes_iter(passes: Sequence[tuple[ModelConfig, float]], *, jobs: int = 
 _worker_runner: PassRunner | None = None
 
 
-def _run_one(time_step_s, element_length_m, config_and_speed: tuple[ModelConfig, float],
-             runner: PassRunner | None = None) -> SpeedRun:
+def _run_one(time_step_s, element_length_m, config_and_speed: tuple[ModelConfig, float]) -> SpeedRun:
+    """A pass on a worker (its PassRunner)."""
     cfg, speed_kmh = config_and_speed
-    return (runner or _worker_runner).run(cfg, speed_kmh, time_step_s=time_step_s, element_length_m=element_length_m)
+    return _worker_runner.run(cfg, speed_kmh, time_step_s=time_step_s, element_length_m=element_length_m)
 
 
 def _distinct(configs) -> list[ModelConfig]:
