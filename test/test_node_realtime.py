@@ -371,3 +371,27 @@ def test_the_fastdds_realtime_profile_puts_the_reception_threads_above_the_loop(
     finally:
         probe.close()
     assert sim.stop()[0] == 0
+
+
+@two_cpus
+def test_a_change_undoes_every_setting_it_can_even_when_one_undo_is_refused():
+    """The priority's undo is refused here (as when the rtprio limit was lowered meanwhile); the CPU list applied
+    by the same change is still undone before the refused memory lock's error comes out."""
+    cpu = min(PROCESS_CPUS)
+
+    def body():
+        rt = LoopThreadScheduling()
+
+        def refuse_priority(priority):
+            raise RealtimeError(f'thread_priority {priority}: refused')
+
+        def refuse_lock(lock):
+            raise RealtimeError(f'lock_memory {str(lock).lower()}: refused')
+        rt.set_priority = refuse_priority
+        rt.set_memory_lock = refuse_lock
+        with pytest.raises(RealtimeError, match='lock_memory true: refused'):
+            rt.change(cpu_affinity=str(cpu), lock_memory=True)
+        return rt.cpus, os.sched_getaffinity(0)
+
+    cpus, affinity = in_thread(body)
+    assert cpus == frozenset() and affinity == PROCESS_CPUS

@@ -148,10 +148,11 @@ class LoopThreadScheduling:
             if lock_memory is not None:
                 self.set_memory_lock(lock_memory)
         except RealtimeError:
-            with contextlib.suppress(RealtimeError):
-                self.set_priority(before[0])
-                self.set_cpus(before[1])
-                self.set_memory_lock(before[2])
+            # Each undo on its own: one that the OS refuses must not leave the others applied.
+            for undo, value in ((self.set_priority, before[0]), (self.set_cpus, before[1]),
+                                (self.set_memory_lock, before[2])):
+                with contextlib.suppress(RealtimeError):
+                    undo(value)
             raise
 
     # -- for the node ----------------------------------------------------------------------------------------
