@@ -261,16 +261,16 @@ def test_a_command_runs_the_steps_already_due_instead_of_waiting_for_the_tick(mo
         now = [time.monotonic()]
         node._now_s = lambda: now[0]
         node.on_tick()                                      # the first tick anchors the schedule
-        assert node.sim.step_index == 0
+        assert node.sim.step_index == 1                     # and runs the step whose period begins there
         command = WrenchStamped()
         command.wrench.force.z = 40.0
-        now[0] += 0.0005                                    # nothing due yet
+        now[0] += 0.0005                                    # the next step's period has not begun
         node._on_command(0, command)
-        assert node.sim.step_index == 0
-        now[0] += 0.0101                                    # 10 steps due, the next tick ~90 ms away
+        assert node.sim.step_index == 1
+        now[0] += 0.0101                                    # 10 more due, the next tick ~90 ms away
         command.wrench.force.z = 45.0
         node._on_command(0, command)
-        assert node.sim.step_index == 10
+        assert node.sim.step_index == 11
         assert node.sim.last_result.pantographs[0].actuator_force_n == 45.0
         node.destroy_node()
     finally:

@@ -77,18 +77,19 @@ def test_clear_forgets_command_but_keeps_counters():
 
 
 # ---------------------------------------------------------------------------------------------- pacing
-def test_pacer_runs_rtf_times_wall_time_in_whole_steps():
+def test_pacer_runs_rtf_times_wall_time_in_whole_steps_each_from_the_start_of_its_period():
     pacer = Pacer(dt_s=0.001, real_time_factor=1.0, late_after_s=0.002)
     pacer.restart(100.0)
-    assert pacer.steps_due(100.0) == 0
-    assert pacer.steps_due(100.0025) == 2
-    pacer.tick_done(2, 100.0025)
+    assert pacer.steps_due(100.0) == 1                       # the step to t = 1 ms begins at the anchor
+    assert pacer.steps_due(100.0025) == 3                    # ... and the one to 3 ms at 2 ms
+    pacer.tick_done(3, 100.0025)
+    assert pacer.step_due_s(1) == pytest.approx(100.004)     # its deadline: the end of its period
     assert pacer.steps_due(100.005) == 3
     pacer.tick_done(3, 100.005)
-    assert pacer.late_ticks == 0
+    assert pacer.late_ticks == 0 and pacer.lag_s(100.005) == 0.0
     half = Pacer(dt_s=0.001, real_time_factor=0.5, late_after_s=0.002)
     half.restart(0.0)
-    assert half.steps_due(0.010) == 5                        # 10 ms wall at 0.5 -> 5 ms simulated
+    assert half.steps_due(0.010) == 6                        # 10 ms wall at 0.5 -> 5 ms simulated, + the 6th begun
 
 
 def test_pacer_counts_late_ticks_and_rebases_instead_of_drifting():
@@ -129,7 +130,7 @@ def test_pacer_catches_up_a_stall_shorter_than_max_lag_and_drops_a_longer_one():
         now += 0.002
         tick(10)
     assert pacer.lag_s(now) < 0.002
-    assert ran == int(round(now / 0.001))     # the run's factor is the requested one: nothing dropped
+    assert ran == int(round(now / 0.001)) + 1  # the run's factor is the requested one: nothing dropped
     now += 1.5                   # a stall longer than max_lag_s is dropped, not sprinted after
     tick(10)
     assert pacer.rebases == 1

@@ -8,8 +8,9 @@ Definitions (docs/node.md, "Loop timing"):
 - tick lateness: wake-up of the loop's tick (step_loop.py) minus the instant that tick was due (its nominal
   schedule: wake-up jitter plus time the loop spent elsewhere, e.g. in a command or a service);
 - step lateness: when a physics step is done (its messages published) minus the wall instant its simulated time was
-  due at (simulated time = real_time_factor x wall time since the schedule's anchor); includes the waiting for
-  the next tick, so it is at least 0 and up to one tick period on an idle machine;
+  due at (simulated time = real_time_factor x wall time since the schedule's anchor): the end of the step's
+  period. A step may run from the start of its period on (pacing.py), so on an idle machine it is done up to
+  one step early (counted as 0) or, waiting for the tick that runs it, up to one tick period less one step late;
 - deadline miss: a step done more than one tick period after it was due (it missed its tick).
 Only kept while the schedule is real time (real_time_factor > 0).
 """

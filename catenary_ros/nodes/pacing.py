@@ -4,6 +4,11 @@ Pure logic, no ROS. The sim node's loop ticks every few milliseconds (one tick p
 would cost more than the step itself in Python); at each tick the Pacer says how many steps are due so that
 simulated time = real_time_factor x wall time since the schedule's anchor, and the node runs them (catch-up).
 
+A step is due when its period *begins*: the step from t[n-1] to t[n] may run from the wall instant of t[n-1]
+on, with the command held at that instant (zero-order hold, as a sampled plant sees it), and its deadline is
+the wall instant of t[n]. A step run only once t[n] had come would be late by its own cost every time, and
+would apply a command to a period that began before the command arrived.
+
 A stall (the machine, the executor) leaves a backlog of due steps, which the following ticks catch up: the
 node then runs faster than real time until it is on schedule, so the achieved factor over a run stays the
 requested one. It does not hide lateness: a tick that ends more than `late_after_s` (one tick period) behind
@@ -45,8 +50,9 @@ class Pacer:
         self.restart(now_s)
 
     def _target_steps(self, now_s: float) -> int:
+        """Steps whose period has begun by now_s (module docstring): one more than the periods elapsed."""
         # small epsilon: a tick landing a hair before the nominal instant still counts the step as due
-        return int(math.floor((now_s - self._anchor_wall_s) * self.rtf / self.dt_s + 1e-9))
+        return int(math.floor((now_s - self._anchor_wall_s) * self.rtf / self.dt_s + 1e-9)) + 1
 
     def steps_due(self, now_s: float) -> int:
         """How many steps the schedule wants run now (UNLIMITED when real_time_factor is 0)."""
@@ -76,7 +82,8 @@ class Pacer:
         return late
 
     def step_due_s(self, steps_ahead: int = 1) -> Optional[float]:
-        """Wall instant the `steps_ahead`-th step not yet run is due at (None when as fast as possible)."""
+        """Wall instant the `steps_ahead`-th step not yet run is due at, the end of its period: the instant of
+        its simulated time (None when as fast as possible)."""
         if self.rtf <= 0.0 or self._anchor_wall_s is None:
             return None
         return self._anchor_wall_s + (self._steps_since_anchor + steps_ahead) * self.dt_s / self.rtf

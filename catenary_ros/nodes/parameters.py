@@ -120,7 +120,8 @@ SIM_PARAMETERS = spec_table([
               'Rate of /diagnostics, in wall-clock time (so a paused or overloaded node still reports).',
               low=0.0, low_exclusive=True, high=100.0, unit='Hz'),
     ParamSpec('tick_period_s', float, 0.002,
-              "Period of the node's loop ticks (steady clock) that run the due physics steps (several per tick).",
+              "Period of the node's loop ticks (steady clock) that run the due physics steps (several per tick; "
+              'a step is due from the start of its period, and to be done by its end).',
               applies=ON_RESET, low=0.0002, high=0.1, unit='s'),
     ParamSpec('max_catch_up_s', float, 1.0,
               'Backlog a real-time schedule catches up after a stall (the node then runs faster than '
