@@ -40,7 +40,9 @@ def test_loop_stats_tick_lateness_from_the_timer_schedule_and_deadline_misses():
     st.step_done(5.0015, 5.0)           # 1.5 ms after due: within the tick period
     st.step_done(5.0030, 5.0)           # 3 ms: missed its tick
     st.step_done(5.0, None)             # as fast as possible: not counted
-    assert st.step_lateness.count == 2 and st.deadline_misses == 1
+    st.step_done(4.9996, 5.0)           # done before its period ended (it ran from the period's start): 0 late
+    assert st.step_lateness.count == 3 and st.deadline_misses == 1
+    assert st.step_lateness.percentiles([0])[0] <= st.step_lateness.bin_s
     d = st.as_dict()
     assert d['deadline_misses'] == 1 and d['tick_lateness']['count'] == 2
 
