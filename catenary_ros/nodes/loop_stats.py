@@ -10,7 +10,8 @@ Definitions (docs/node.md, "Loop timing"):
 - step lateness: when a physics step is done (its messages published) minus the wall instant its simulated time was
   due at (simulated time = real_time_factor x wall time since the schedule's anchor): the end of the step's
   period. A step may run from the start of its period on (pacing.py), so on an idle machine it is done up to
-  one step early (counted as 0) or, waiting for the tick that runs it, up to one tick period less one step late;
+  one step early (counted as 0) or, waiting for the tick that runs it, up to one tick period less one step late
+  (plus its own cost);
 - deadline miss: a step done more than one tick period after it was due (it missed its tick).
 Only kept while the schedule is real time (real_time_factor > 0).
 """
