@@ -8,7 +8,6 @@ default settings is in README.md ("Reduced (modal) method") with its command.
 from __future__ import annotations
 
 import copy
-import dataclasses
 from pathlib import Path
 
 import numpy as np

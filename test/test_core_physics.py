@@ -11,7 +11,7 @@ from scipy.sparse.linalg import spsolve
 
 from catenary_ros.core import beam
 from catenary_ros.core.banded import BandedSPD
-from catenary_ros.core.catenary import CW, DOFS_PER_NODE, GRAVITY, MW, CatenaryModel, single_wire_matrices
+from catenary_ros.core.catenary import GRAVITY, CatenaryModel, single_wire_matrices
 from catenary_ros.core.config import WireConfig, load_model_config
 from catenary_ros.core.integrator import Integrator
 from catenary_ros.core.config import IntegratorConfig

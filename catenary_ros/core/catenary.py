@@ -45,7 +45,7 @@ def build_node_grid(cfg: ModelConfig, element_length: float) -> tuple[np.ndarray
     line = cfg.line
     marks = [0.0, *line.dropper_positions_m, line.span_length_m]
     span_x = [0.0]
-    support_local, dropper_local = [0], []
+    dropper_local = []
     for a, b in zip(marks[:-1], marks[1:]):
         n = max(1, math.ceil((b - a) / element_length - 1e-9))
         span_x.extend(a + (b - a) * np.arange(1, n + 1) / n)

@@ -74,7 +74,8 @@ from .catenary import CT, CW, DOFS_PER_NODE, CatenaryModel
 from .config import KMH, ModelConfig
 from .integrator import Integrator
 from .pantograph import PantographSystem
-from .simulation import Simulation, StepResult
+from .results import StepResult
+from .simulation import Simulation
 
 #: bump when the cached arrays change meaning
 MODAL_CACHE_VERSION = 1

@@ -46,8 +46,6 @@ continuous mode.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 from scipy.linalg.blas import daxpy
@@ -57,8 +55,10 @@ from .banded import BandedSPD
 from .constraints import ConstraintSolver
 from .catenary import CT, CW, DOFS_PER_NODE, MW, CatenaryModel
 from .config import KMH, ModelConfig
+from .contact_elements import ContactElement, ContactPoint, LocalResponse
 from .integrator import Integrator
 from .pantograph import PantographSystem
+from .results import PantographSample, StepHistory, StepResult, WireProfile
 from .statistics import ContactStatistics, RunningContactStatistics, contact_statistics
 
 #: relative size below which a local response is taken as zero
@@ -107,149 +107,6 @@ def _csr_accumulate(a):
     def accumulate(x, out):
         out += a @ x
     return accumulate
-
-
-class PantographSample(NamedTuple):
-    """One pantograph's state after a step. (A NamedTuple, not a frozen dataclass: built every step, and a
-    frozen dataclass's __init__ costs ~1 us more per object through object.__setattr__.)"""
-    name: str
-    position_m: float
-    contact_force_n: float
-    in_contact: bool
-    on_line: bool
-    uplift_m: float
-    wire_height_m: float  # contact-wire height at the contact point, rel. nominal (static sag + uplift)
-    positions_m: np.ndarray
-    velocities_mps: np.ndarray
-    actuator_force_n: float
-    nearest_support_x_m: float
-    nearest_support_uplift_m: float
-
-
-class StepResult(NamedTuple):
-    time_s: float
-    step_index: int
-    pantographs: tuple[PantographSample, ...]
-
-
-@dataclass(frozen=True)
-class WireProfile:
-    x_m: np.ndarray
-    messenger_z_m: np.ndarray
-    contact_z_m: np.ndarray
-    dropper_x_m: np.ndarray
-    dropper_top_z_m: np.ndarray
-    dropper_bottom_z_m: np.ndarray
-
-
-class _LocalResponse:
-    """A^-1 applied to a load, stored on a window of free DOFs."""
-    __slots__ = ("start", "values")
-
-    def __init__(self, start: int, values: np.ndarray):
-        self.start, self.values = start, values
-
-    def at(self, dofs: np.ndarray) -> np.ndarray:
-        """Values at free DOF indices (0 outside the window)."""
-        idx = dofs - self.start
-        ok = (idx >= 0) & (idx < self.values.shape[0])
-        out = np.zeros(dofs.shape + self.values.shape[1:])
-        out[ok] = self.values[idx[ok]]
-        return out
-
-    def add_to(self, vec: np.ndarray, scale: float) -> None:
-        vec[self.start:self.start + self.values.shape[0]] += scale * self.values
-
-
-class _Element:
-    """What the contact needs of one contact-wire element, computed once:
-    its DOFs, static shape, local response G = A^-1 [e_dof...], the block of G
-    on its own DOFs, and d_j . G for the droppers within reach."""
-    __slots__ = ("index", "x0", "length", "dofs", "valid", "all_valid", "static", "response", "self_block",
-                 "near_droppers", "dropper_coupling", "x_end", "static_list")
-
-    def __init__(self, index, x0, length, dofs, static, response, dropper_md, dropper_cd):
-        self.index, self.x0, self.length = index, x0, length
-        self.valid = dofs >= 0
-        self.all_valid = bool(self.valid.all())
-        self.dofs = dofs[self.valid]
-        self.static = static[self.valid]
-        self.response = response  # _LocalResponse with one column per valid DOF
-        start, stop = response.start, response.start + response.values.shape[0]
-        self.self_block = response.values[self.dofs - start]  # (the window holds the element's own DOFs)
-        # Droppers are numbered along the line with md < cd, both increasing: the
-        # ones with both DOFs in the window are a contiguous range.
-        lo, hi = np.searchsorted(dropper_md, start), np.searchsorted(dropper_cd, stop)
-        near = np.arange(lo, max(lo, hi))
-        self.near_droppers = near
-        self.dropper_coupling = response.values[dropper_md[near] - start] - response.values[dropper_cd[near] - start]
-        self.x_end = x0 + length
-        self.static_list = static.tolist()  # all four, for shape_and_height()
-
-    def shape_and_height(self, x: float) -> tuple[np.ndarray, float]:
-        """(shape(x), static contact-wire height at x), the height summed in
-        Python (fast path; the static values of fixed DOFs multiply zero-valued
-        entries of N only through ``valid``)."""
-        xi = min(max((x - self.x0) / self.length, 0.0), 1.0)
-        x2 = xi * xi
-        x3 = x2 * xi
-        l = self.length
-        n0, n1, n2, n3 = 1.0 - 3.0 * x2 + 2.0 * x3, l * (xi - 2.0 * x2 + x3), 3.0 * x2 - 2.0 * x3, l * (x3 - x2)
-        s0, s1, s2, s3 = self.static_list
-        if self.all_valid:
-            return np.array((n0, n1, n2, n3)), n0 * s0 + n1 * s1 + n2 * s2 + n3 * s3
-        n = np.array((n0, n1, n2, n3))[self.valid]
-        return n, float(n.dot(self.static))
-
-    def shape(self, x: float) -> np.ndarray:
-        xi = min(max((x - self.x0) / self.length, 0.0), 1.0)
-        x2 = xi * xi
-        x3 = x2 * xi
-        l = self.length
-        n = np.array((1.0 - 3.0 * x2 + 2.0 * x3, l * (xi - 2.0 * x2 + x3), 3.0 * x2 - 2.0 * x3, l * (x3 - x2)))
-        return n if self.all_valid else n[self.valid]
-
-    def contains(self, x: float) -> bool:
-        return self.x0 <= x < self.x0 + self.length
-
-
-class _Contact:
-    """One pantograph's contact point in the current step."""
-    __slots__ = ("on_line", "element", "n", "static_height", "response")
-
-    def __init__(self, on_line, element=None, n=None, static_height=0.0, response=None):
-        self.on_line, self.element, self.n = on_line, element, n
-        self.static_height, self.response = static_height, response
-
-    def wire(self, u: np.ndarray) -> float:
-        return float(self.n.dot(u[self.element.dofs])) if self.on_line else 0.0
-
-
-class _History:
-    """Per-step samples of every pantograph in preallocated arrays (a ring
-    buffer in continuous mode, so long runs do not grow). One step's samples
-    are contiguous (data[step, pantograph, field]): a step writes one cache line."""
-    FIELDS = ("time", "x", "force", "uplift", "in_contact", "support_x", "support_uplift")
-
-    def __init__(self, n_pantographs: int, capacity: int, ring: bool):
-        self.capacity, self.ring, self.count = capacity, ring, 0
-        self.data = np.zeros((capacity, n_pantographs, len(self.FIELDS)))
-
-    def next_row(self) -> np.ndarray:
-        """The (pantographs x fields) block the next step fills; count it with ``count += 1``."""
-        if self.count >= self.capacity and not self.ring:
-            grown = np.zeros((2 * self.capacity,) + self.data.shape[1:])
-            grown[:self.capacity] = self.data
-            self.data, self.capacity = grown, 2 * self.capacity
-        return self.data[self.count % self.capacity]
-
-    def arrays(self, k: int) -> dict[str, np.ndarray]:
-        n = min(self.count, self.capacity)
-        if self.ring and self.count > self.capacity:
-            order = np.roll(np.arange(self.capacity), -(self.count % self.capacity))
-        else:
-            order = np.arange(n)
-        return {name: self.data[order, k, i] for i, name in enumerate(self.FIELDS)}
 
 
 class Simulation:
@@ -324,10 +181,10 @@ class Simulation:
         self._window_nodes = self._measure_window_radius()
         self._free_nodes = np.flatnonzero(m.free_mask) // DOFS_PER_NODE  # node of every free DOF
         self._node_first_free = np.searchsorted(np.flatnonzero(m.free_mask), DOFS_PER_NODE * np.arange(m.n_nodes))
-        self._elements: dict[int, _Element] = {}
+        self._elements: dict[int, ContactElement] = {}
         self._md, self._cd = m.dropper_messenger_dof, m.dropper_contact_dof
         if not (np.all(np.diff(self._md) > 0) and np.all(np.diff(self._cd) > 0) and np.all(self._cd > self._md)):
-            raise AssertionError("dropper DOFs are expected in order along the line (see _Element)")
+            raise AssertionError("dropper DOFs are expected in order along the line (see ContactElement)")
         self._dropper_response = [self._local_response(np.array([a, b]), np.array([1.0, -1.0]))
                                   for a, b in zip(self._md, self._cd)]
         # D[i, j] = d_i . A^-1 d_j (nonzero only for neighbouring droppers)
@@ -401,7 +258,7 @@ class Simulation:
         stop = int(self._node_first_free[last_node + 1]) if last_node + 1 < m.n_nodes else m.n_free
         return start, stop
 
-    def _local_response(self, dofs: np.ndarray, loads: np.ndarray) -> _LocalResponse:
+    def _local_response(self, dofs: np.ndarray, loads: np.ndarray) -> LocalResponse:
         """A^-1 of loads on ``dofs`` (free indices): ``loads`` 1-D is one
         combined load, 2-D one column per load."""
         nodes = self._free_nodes[dofs]
@@ -409,9 +266,9 @@ class Simulation:
         rhs = np.zeros((stop - start,) + loads.shape[1:])
         np.add.at(rhs, dofs - start, loads)
         x = self._effective.local_solve(start, stop, rhs if rhs.ndim == 2 else rhs[:, None])
-        return _LocalResponse(start, x if loads.ndim == 2 else x[:, 0])
+        return LocalResponse(start, x if loads.ndim == 2 else x[:, 0])
 
-    def _element(self, index: int) -> _Element:
+    def _element(self, index: int) -> ContactElement:
         el = self._elements.get(index)
         if el is None and self.fast:
             self._build_elements_ahead(index)
@@ -423,7 +280,7 @@ class Simulation:
             static = np.array([st.contact_w[index], st.contact_theta[index],
                                st.contact_w[index + 1], st.contact_theta[index + 1]])
             valid = dofs[dofs >= 0]
-            el = _Element(index, m.x[index], m.element_lengths[index], dofs, static,
+            el = ContactElement(index, m.x[index], m.element_lengths[index], dofs, static,
                           self._local_response(valid, np.eye(len(valid))), self._md, self._cd)
             self._elements[index] = el
         return el
@@ -455,8 +312,8 @@ class Simulation:
             # the element's own window (as in the one-at-a-time build; clipped to the line at its ends)
             e_start, e_stop = self._free_range(e - self._window_nodes, e + 1 + self._window_nodes)
             cols = column[i:i + 4][edofs >= 0]
-            response = _LocalResponse(e_start, np.ascontiguousarray(joint[e_start - start:e_stop - start, cols]))
-            self._elements[e] = _Element(e, float(m.x[e]), float(m.element_lengths[e]), edofs, statics[i:i + 4],
+            response = LocalResponse(e_start, np.ascontiguousarray(joint[e_start - start:e_stop - start, cols]))
+            self._elements[e] = ContactElement(e, float(m.x[e]), float(m.element_lengths[e]), edofs, statics[i:i + 4],
                                          response, self._md, self._cd)
 
     # ------------------------------------------------------------------ control
@@ -480,7 +337,7 @@ class Simulation:
 
     def reset(self) -> None:
         """Back to t = 0: the static equilibrium at the start position."""
-        m, p = self.model, self.panto
+        m = self.model
         self.time_s = 0.0
         self.step_index = 0
         self._origin_m = 0.0
@@ -521,7 +378,7 @@ class Simulation:
 
     def _new_history(self, ring: bool) -> None:
         """An empty history, and the running statistics fed from it (running_statistics())."""
-        self._history = h = _History(self.n_pantographs, self._history_capacity, ring=ring)
+        self._history = h = StepHistory(self.n_pantographs, self._history_capacity, ring=ring)
         window = (self.window_m[0], math.inf) if self.continuous else self.window_m
         self._running = [RunningContactStatistics(1.0 / self.dt, window, self.cfg.analysis.filter_cutoff_hz)
                          for _ in range(self.n_pantographs)]
@@ -592,7 +449,7 @@ class Simulation:
         e = m.element_of(x)
         return m.static_contact_height(e, m.shape_at(e, x))
 
-    def _contact_points(self, x: list[float]) -> list[_Contact]:
+    def _contact_points(self, x: list[float]) -> list[ContactPoint]:
         points = []
         previous = getattr(self, "_contacts", None) or []
         for k, xk in enumerate(x):
@@ -601,9 +458,9 @@ class Simulation:
                 if el is None or not el.contains(xk):
                     el = self._element(self.model.element_of(xk))
                 n = el.shape(xk)
-                points.append(_Contact(True, el, n, float(n @ el.static), el.response))
+                points.append(ContactPoint(True, el, n, float(n @ el.static), el.response))
             else:
-                points.append(_Contact(False))
+                points.append(ContactPoint(False))
         return points
 
     def _current_loads(self) -> tuple[np.ndarray, np.ndarray]:
@@ -747,7 +604,7 @@ class Simulation:
         self._dv = self._newmark_c1 * (du_new - self._du) - self._dv
         self._du = du_new
 
-    def _contact_points_fast(self, x: list[float]) -> list[_Contact]:
+    def _contact_points_fast(self, x: list[float]) -> list[ContactPoint]:
         """_contact_points() for the fast path (same points, fewer numpy calls)."""
         points = []
         length = self.cfg.line.length_m
@@ -757,9 +614,9 @@ class Simulation:
                 if el is None or not el.x0 <= xk < el.x_end:
                     el = self._element(self.model.element_of(xk))
                 n, height = el.shape_and_height(xk)
-                points.append(_Contact(True, el, n, height, el.response))
+                points.append(ContactPoint(True, el, n, height, el.response))
             else:
-                points.append(_Contact(False))
+                points.append(ContactPoint(False))
         return points
 
     def _fast_loads(self, contact: np.ndarray, s: np.ndarray, slack) -> tuple[np.ndarray, np.ndarray]:
@@ -894,7 +751,7 @@ class Simulation:
             return 0.0
         if k == l:
             return float(ck.n @ ck.element.self_block @ ck.n)
-        values = _LocalResponse(cl.response.start, g[l]).at(ck.element.dofs)
+        values = LocalResponse(cl.response.start, g[l]).at(ck.element.dofs)
         return float(ck.n @ values)
 
     def _solve_active(self, in_contact, slack, g, coupling, head_free, w_free, z0, t0, kk, du_free, omega,
@@ -973,7 +830,7 @@ class Simulation:
         history.count += 1
         return StepResult(time_s, self.step_index, tuple(samples))
 
-    def _uplift(self, k: int, c: _Contact) -> float:
+    def _uplift(self, k: int, c: ContactPoint) -> float:
         """Contact-wire uplift at pantograph k's contact point (0 off the line)."""
         return c.wire(self.u)
 

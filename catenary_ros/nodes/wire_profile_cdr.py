@@ -29,7 +29,7 @@ _STAMP = struct.Struct('<iI')
 
 
 class _Template:
-    """Stand-in for core.simulation.WireProfile with distinctive values (no exact 0.0 other than y)."""
+    """Stand-in for core.results.WireProfile with distinctive values (no exact 0.0 other than y)."""
 
     def __init__(self, n_nodes: int, n_droppers: int):
         self.x_m = 1.0e6 + np.arange(n_nodes) * 0.123
