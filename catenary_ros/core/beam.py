@@ -56,6 +56,15 @@ def shape_functions(xi, length: float) -> np.ndarray:
                      length * (x3 - x2)], axis=-1)
 
 
+def shape_values_at(x: float, x0: float, length: float) -> tuple[float, float, float, float]:
+    """shape_functions() of one element at position x (clamped to the element), in plain floats: the contact point
+    needs them every step, where a numpy call per value would cost more than the arithmetic."""
+    xi = min(max((x - x0) / length, 0.0), 1.0)
+    x2 = xi * xi
+    x3 = x2 * xi
+    return 1.0 - 3.0 * x2 + 2.0 * x3, length * (xi - 2.0 * x2 + x3), 3.0 * x2 - 2.0 * x3, length * (x3 - x2)
+
+
 def tensioned_beam_wave_speed(tension: float, ei: float, mass_per_length: float, omega) -> np.ndarray:
     """Phase speed of a tensioned beam (the seed's eq. 2); ei = 0 gives sqrt(T/m)."""
     omega = np.asarray(omega, dtype=float)

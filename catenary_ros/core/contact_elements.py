@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .beam import shape_values_at
+
 
 class LocalResponse:
     """A^-1 applied to a load, stored on a window of free DOFs."""
@@ -53,11 +55,7 @@ class ContactElement:
         """(shape(x), static contact-wire height at x), the height summed in
         Python (fast path; the static values of fixed DOFs multiply zero-valued
         entries of N only through ``valid``)."""
-        xi = min(max((x - self.x0) / self.length, 0.0), 1.0)
-        x2 = xi * xi
-        x3 = x2 * xi
-        l = self.length
-        n0, n1, n2, n3 = 1.0 - 3.0 * x2 + 2.0 * x3, l * (xi - 2.0 * x2 + x3), 3.0 * x2 - 2.0 * x3, l * (x3 - x2)
+        n0, n1, n2, n3 = shape_values_at(x, self.x0, self.length)
         s0, s1, s2, s3 = self.static_list
         if self.all_valid:
             return np.array((n0, n1, n2, n3)), n0 * s0 + n1 * s1 + n2 * s2 + n3 * s3
@@ -65,11 +63,7 @@ class ContactElement:
         return n, float(n.dot(self.static))
 
     def shape(self, x: float) -> np.ndarray:
-        xi = min(max((x - self.x0) / self.length, 0.0), 1.0)
-        x2 = xi * xi
-        x3 = x2 * xi
-        l = self.length
-        n = np.array((1.0 - 3.0 * x2 + 2.0 * x3, l * (xi - 2.0 * x2 + x3), 3.0 * x2 - 2.0 * x3, l * (x3 - x2)))
+        n = np.array(shape_values_at(x, self.x0, self.length))
         return n if self.all_valid else n[self.valid]
 
     def contains(self, x: float) -> bool:

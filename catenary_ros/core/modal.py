@@ -70,6 +70,7 @@ from scipy.linalg import eigh
 from scipy.linalg.blas import daxpy
 
 from .banded import BandedSPD
+from .beam import shape_values_at
 from .catenary import CT, CW, DOFS_PER_NODE, CatenaryModel
 from .config import KMH, ModelConfig
 from .integrator import Integrator
@@ -263,11 +264,7 @@ class _ModalElement:
         self.static_list = [float(v) for v in static]
 
     def shape_and_height(self, x: float) -> tuple[np.ndarray, float]:
-        xi = min(max((x - self.x0) / self.length, 0.0), 1.0)
-        x2 = xi * xi
-        x3 = x2 * xi
-        l = self.length
-        n0, n1, n2, n3 = 1.0 - 3.0 * x2 + 2.0 * x3, l * (xi - 2.0 * x2 + x3), 3.0 * x2 - 2.0 * x3, l * (x3 - x2)
+        n0, n1, n2, n3 = shape_values_at(x, self.x0, self.length)
         s0, s1, s2, s3 = self.static_list
         return np.array((n0, n1, n2, n3)), n0 * s0 + n1 * s1 + n2 * s2 + n3 * s3
 
