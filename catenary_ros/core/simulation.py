@@ -119,7 +119,7 @@ class Simulation:
     in the config the constructor returns a modal.ModalSimulation (the same
     interface, the reduced formulation).
     """
-    #: the current actuator forces as floats, one per pantograph (None: none yet); _actuator as an array
+    #: the current actuator forces as floats, one per pantograph (None: none yet)
     _actuator_list: list | None = None
 
     def __new__(cls, cfg: ModelConfig | None = None, *args, **kwargs):
@@ -281,7 +281,7 @@ class Simulation:
                                st.contact_w[index + 1], st.contact_theta[index + 1]])
             valid = dofs[dofs >= 0]
             el = ContactElement(index, m.x[index], m.element_lengths[index], dofs, static,
-                          self._local_response(valid, np.eye(len(valid))), self._md, self._cd)
+                                self._local_response(valid, np.eye(len(valid))), self._md, self._cd)
             self._elements[index] = el
         return el
 
@@ -313,8 +313,8 @@ class Simulation:
             e_start, e_stop = self._free_range(e - self._window_nodes, e + 1 + self._window_nodes)
             cols = column[i:i + 4][edofs >= 0]
             response = LocalResponse(e_start, np.ascontiguousarray(joint[e_start - start:e_stop - start, cols]))
-            self._elements[e] = ContactElement(e, float(m.x[e]), float(m.element_lengths[e]), edofs, statics[i:i + 4],
-                                         response, self._md, self._cd)
+            self._elements[e] = ContactElement(e, float(m.x[e]), float(m.element_lengths[e]), edofs,
+                                               statics[i:i + 4], response, self._md, self._cd)
 
     # ------------------------------------------------------------------ control
     @property
@@ -501,8 +501,8 @@ class Simulation:
     def _set_actuator(self, actuator_forces_n) -> None:
         """The step's actuator force on every pantograph (validated; the old one is kept on error). The same
         numbers as the step before, as one number or as a list or tuple (what the sim node passes every step),
-        keep _actuator and the fast path's _known_forces as they are: ~8 us of a step otherwise. Anything else
-        replaces _actuator and clears _known_forces (made again by _pantograph_predictor_fast)."""
+        keep _actuator_list and the fast path's _known_forces as they are: ~8 us of a step otherwise. Anything
+        else replaces _actuator_list and clears _known_forces (made again by _pantograph_predictor_fast)."""
         if isinstance(actuator_forces_n, (float, int)):
             same = [actuator_forces_n] * len(self._offset_list) == self._actuator_list
         else:
@@ -512,14 +512,14 @@ class Simulation:
         act = np.array(np.broadcast_to(np.asarray(actuator_forces_n, dtype=float), (self.n_pantographs,)))
         if not np.all(np.isfinite(act)):
             raise ValueError("actuator forces must be finite")
-        self._actuator, self._actuator_list, self._known_forces = act, act.tolist(), None
+        self._actuator_list, self._known_forces = act.tolist(), None
 
     def _pantograph_predictor(self) -> tuple[np.ndarray, np.ndarray]:
         """The pantographs' state at t[n+1] without the new contact forces, and
         the known forces on them."""
         p = self.panto
         f_known = self._constant_forces.copy()
-        f_known[p.bottom] += self._actuator
+        f_known[p.bottom] += self._actuator_list
         s_free = self._phi @ self._panto_state + self._b1 @ f_known + self._b0 @ self._panto_forces
         return s_free, f_known
 
