@@ -1,5 +1,7 @@
 """The replay node (installed executable) republishes a recording with its original timing."""
 
+import time
+
 import numpy as np
 import pytest
 
@@ -53,9 +55,16 @@ class Listener(SpinningNode):
     def _callback(self, topic):
         # The arrival time is the one the DDS reader of this process stamped on reception
         # (MessageInfo.received_timestamp): Python's executor may dispatch callbacks a few ms
-        # later when several topics arrive at once, which is not the replay's doing.
+        # later when several topics arrive at once, which is not the replay's doing. That stamp is
+        # on the system clock, and the player paces on the monotonic one. A system clock that NTP
+        # or chrony slews runs fast or slow (chrony: by up to 8 %), which reads as a drift of the
+        # playback: the one failure seen in CI (17 Dec) had the median over 1 ms and no message
+        # over 5 ms off, in five attempts, as a steady rate difference would give. So the stamp is
+        # moved to the monotonic clock with the two clocks' offset at the callback.
         def on_message(msg, info):
-            self.received[topic].append((info['received_timestamp'] * 1e-9, msg))
+            realtime_minus_monotonic_ns = time.time_ns() - time.monotonic_ns()
+            arrival_ns = info['received_timestamp'] - realtime_minus_monotonic_ns
+            self.received[topic].append((arrival_ns * 1e-9, msg))
         return on_message
 
 
@@ -112,7 +121,8 @@ def _check_timing(arrivals, recorded_ns, rate=1.0):
     off = np.abs(drift - np.median(drift))
     if np.mean(off > TIMING_TOLERANCE_S) > 0.15 or np.median(off) > 0.001:
         raise TimingError(f'playback drifts: {np.mean(off > TIMING_TOLERANCE_S):.1%} of '
-                          'messages off by > 5 ms')
+                          f'messages off by > 5 ms (median {np.median(off) * 1e3:.2f} ms, '
+                          f'from first to last {(drift[-1] - drift[0]) * 1e3:+.2f} ms)')
 
 
 def test_replay_reproduces_sequence_and_timing(recording, start_installed, wait_until):
