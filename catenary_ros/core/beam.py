@@ -65,6 +65,14 @@ def shape_values_at(x: float, x0: float, length: float) -> tuple[float, float, f
     return 1.0 - 3.0 * x2 + 2.0 * x3, length * (xi - 2.0 * x2 + x3), 3.0 * x2 - 2.0 * x3, length * (x3 - x2)
 
 
+def shape_and_value_at(x: float, x0: float, length: float, nodal: list) -> tuple[np.ndarray, float]:
+    """shape_values_at() as an array, and the field with the element's four nodal values ``nodal`` (w, theta,
+    w, theta as floats) interpolated at x, summed in plain floats for the same reason."""
+    n0, n1, n2, n3 = shape_values_at(x, x0, length)
+    s0, s1, s2, s3 = nodal
+    return np.array((n0, n1, n2, n3)), n0 * s0 + n1 * s1 + n2 * s2 + n3 * s3
+
+
 def tensioned_beam_wave_speed(tension: float, ei: float, mass_per_length: float, omega) -> np.ndarray:
     """Phase speed of a tensioned beam (the seed's eq. 2); ei = 0 gives sqrt(T/m)."""
     omega = np.asarray(omega, dtype=float)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .beam import shape_values_at
+from .beam import shape_and_value_at, shape_values_at
 
 
 class LocalResponse:
@@ -55,11 +55,9 @@ class ContactElement:
         """(shape(x), static contact-wire height at x), the height summed in
         Python (fast path; the static values of fixed DOFs multiply zero-valued
         entries of N only through ``valid``)."""
-        n0, n1, n2, n3 = shape_values_at(x, self.x0, self.length)
-        s0, s1, s2, s3 = self.static_list
         if self.all_valid:
-            return np.array((n0, n1, n2, n3)), n0 * s0 + n1 * s1 + n2 * s2 + n3 * s3
-        n = np.array((n0, n1, n2, n3))[self.valid]
+            return shape_and_value_at(x, self.x0, self.length, self.static_list)
+        n = np.array(shape_values_at(x, self.x0, self.length))[self.valid]
         return n, float(n.dot(self.static))
 
     def shape(self, x: float) -> np.ndarray:
@@ -67,7 +65,7 @@ class ContactElement:
         return n if self.all_valid else n[self.valid]
 
     def contains(self, x: float) -> bool:
-        return self.x0 <= x < self.x0 + self.length
+        return self.x0 <= x < self.x_end
 
 
 class ContactPoint:

@@ -70,7 +70,7 @@ from scipy.linalg import eigh
 from scipy.linalg.blas import daxpy
 
 from .banded import BandedSPD
-from .beam import shape_values_at
+from .beam import shape_and_value_at
 from .catenary import CT, CW, DOFS_PER_NODE, CatenaryModel
 from .config import KMH, ModelConfig
 from .integrator import Integrator
@@ -264,9 +264,7 @@ class _ModalElement:
         self.static_list = [float(v) for v in static]
 
     def shape_and_height(self, x: float) -> tuple[np.ndarray, float]:
-        n0, n1, n2, n3 = shape_values_at(x, self.x0, self.length)
-        s0, s1, s2, s3 = self.static_list
-        return np.array((n0, n1, n2, n3)), n0 * s0 + n1 * s1 + n2 * s2 + n3 * s3
+        return shape_and_value_at(x, self.x0, self.length, self.static_list)
 
 
 class _ModalContact:
