@@ -23,6 +23,11 @@ from catenary_ros.recording.writer import McapRecorder, RecorderOptions  # noqa:
 from recording_samples import process_ended  # noqa: E402
 
 
+#: The helper runs at SCHED_IDLE: with every core busy (a loaded CI machine) it may wait seconds for a
+#: time slice, which the recorder answers by compressing itself. The tests of its bytes and memory wait.
+PATIENT_S = 60.0
+
+
 def _recorder(path, **options):
     from std_msgs.msg import Float64MultiArray
     rec = McapRecorder(str(path), RecorderOptions(chunk_size_bytes=16 * 1024, **options))
@@ -57,7 +62,7 @@ def test_the_helper_gives_the_bytes_of_zstandard_in_process():
     import zstandard
     rng = np.random.default_rng(1)
     samples = [b'', os.urandom(10), rng.normal(size=200_000).round(2).tobytes(), b'ab' * 600_000]
-    helper = CompressorProcess(level=3)
+    helper = CompressorProcess(level=3, answer_timeout_s=PATIENT_S)
     helper.start()
     try:
         for data in samples:
@@ -196,7 +201,7 @@ def test_the_helper_keeps_its_memory_over_many_chunks():
     mallopt() values (nodes/heap.py) itself and stays flat."""
     rng = np.random.default_rng(3)
     pool = [rng.normal(size=140_000).round(2).tobytes() for _ in range(8)]      # ~1.1 MB, compressible
-    helper = CompressorProcess()
+    helper = CompressorProcess(answer_timeout_s=PATIENT_S)
     helper.start()
     try:
         sizes = rng.uniform(0.5, 1.0, 400)
