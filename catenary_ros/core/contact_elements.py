@@ -57,7 +57,7 @@ class ContactElement:
         entries of N only through ``valid``)."""
         if self.all_valid:
             return shape_and_value_at(x, self.x0, self.length, self.static_list)
-        n = np.array(shape_values_at(x, self.x0, self.length))[self.valid]
+        n = self.shape(x)
         return n, float(n.dot(self.static))
 
     def shape(self, x: float) -> np.ndarray:

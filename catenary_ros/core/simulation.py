@@ -611,7 +611,7 @@ class Simulation:
         for xk, previous in zip(x, self._contacts):
             if 0.0 <= xk <= length:
                 el = previous.element
-                if el is None or not el.x0 <= xk < el.x_end:
+                if el is None or not el.contains(xk):
                     el = self._element(self.model.element_of(xk))
                 n, height = el.shape_and_height(xk)
                 points.append(ContactPoint(True, el, n, height, el.response))
