@@ -16,7 +16,10 @@ to its LAPACK lower bound, and the batch real-time factor of a full pass.
 2. Batch real-time factor: simulated seconds per CPU second of a full pass of
    the seed line at 300 km/h (end='line'), construction included, at the
    config's default settings and at element 1.0 m / dt 2 ms (converged, see
-   the README's convergence study) when those differ. One core.
+   the README's convergence study) when those differ. One core. A pass at
+   1 m / 2 ms is ~0.6 s of CPU, so one slow second of the host moves it by a
+   third: the full run makes three passes (each on a new Simulation) and
+   reports the median one, with every pass's factor in ``passes_rtf``.
 3. The reduced (modal) method (catenary_ros/core/modal.py, ``numerics:
    {method: modal}``) at its converged settings (modes up to 150 Hz, the
    default 0.5 m / 1 ms): ``reduced_step_us`` (median CPU us per step over
@@ -161,6 +164,12 @@ def reduced_step_cost(blocks: int = 7, steps_per_block: int = 300, speed_kmh: fl
             "active_set_failures": reduced.active_set_failures}
 
 
+def median_pass(run_pass, passes: int) -> dict:
+    """The pass of median CPU time of `passes` calls of run_pass(), with every pass's factor in passes_rtf."""
+    runs = sorted((run_pass() for _ in range(passes)), key=lambda r: r["cpu_s"])
+    return {**runs[len(runs) // 2], "passes_rtf": [r["batch_rtf"] for r in runs]}
+
+
 def batch_rtf_reduced(speed_kmh: float = SPEED_KMH) -> dict:
     """batch_rtf() of the modal method (basis from the cache)."""
     t_wall, t_cpu = time.perf_counter(), time.process_time()
@@ -198,12 +207,13 @@ def run(quick: bool = False) -> dict:
     steps = [step_cost(h, dt, blocks=3 if quick else 7) for h in lengths]
     default = next((s for s in steps if s["element_length_m"] == default_h), None) or \
         step_cost(default_h, dt, blocks=3 if quick else 7)
-    batch = batch_rtf()
+    passes = 1 if quick else 3
+    batch = median_pass(batch_rtf, passes)
     result = {"machine": machine(), "step_cost": steps,
               "step_us": default["step_us"], "lapack_bound_us": default["lapack_bound_us"],
               "step_ratio": default["ratio"], "batch": batch, "batch_rtf": batch["batch_rtf"]}
     if (default_h, dt) != (CONVERGED["element_length_m"], CONVERGED["time_step_s"]):
-        result["batch_converged"] = batch_rtf(**CONVERGED)
+        result["batch_converged"] = median_pass(lambda: batch_rtf(**CONVERGED), passes)
         result["step_cost_converged"] = step_cost(blocks=3 if quick else 7, **CONVERGED)
     basis = reduced_basis(quick)
     result["reduced_basis"] = basis
@@ -234,7 +244,9 @@ def print_table(result: dict) -> None:
             print(f'batch, full pass at {b["speed_kmh"]:g} km/h, element {b["element_length_m"]:g} m, '
                   f'dt {1e3 * b["time_step_s"]:g} ms: real-time factor {b["batch_rtf"]:.1f} '
                   f'({b["simulated_s"]:.2f} s simulated in {b["cpu_s"]:.2f} s CPU, setup {b["setup_cpu_s"]:.2f} s; '
-                  f'{b["step_us_first_pass"]:.0f} us per step on the first pass)')
+                  f'{b["step_us_first_pass"]:.0f} us per step on the first pass)'
+                  + (f'; median of {len(b["passes_rtf"])} passes: '
+                     f'{", ".join(f"{v:.1f}" for v in b["passes_rtf"])}' if len(b.get("passes_rtf", ())) > 1 else ''))
     if result.get("batch_reduced"):
         r, b, d = result["reduced_step_cost"], result["batch_reduced"], result["batch_direct_beside_reduced"]
         print(f'reduced (modal, {b["n_modes"]} modes <= {b["cutoff_hz"]:g} Hz, 0.5 m, 1 ms): step {r["reduced_step_us"]:.1f} us '
