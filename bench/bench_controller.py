@@ -8,7 +8,7 @@ Reports the EN 50318 statistics of the analysed window (the sim's own, from its 
 the contact force's standard deviation against the passive run (goal: at least 20 % lower, without contact
 loss) and the real-time factor achieved. Prints a table and writes JSON.
 
-    export AMENT_PREFIX_PATH=/work/venv; /work/venv/bin/python bench/bench_controller.py [--rtf 1.0]
+    source scripts/env.sh; python bench/bench_controller.py [--rtf 1.0]
 """
 from __future__ import annotations
 

@@ -22,7 +22,7 @@ executor delays are not counted; `sim_publish` is the same up to the sim's `sour
 less). Commands sent before both directions are matched are not counted; a command never seen applied within
 1 s is counted as lost.
 
-    AMENT_PREFIX_PATH=/work/venv /work/venv/bin/python bench/bench_live.py [--seconds 20] [--throughput 5]
+    source scripts/env.sh; python bench/bench_live.py [--seconds 20] [--throughput 5]
 """
 from __future__ import annotations
 

@@ -5,7 +5,7 @@ controller's answer), sim as fast as possible (real_time_factor 0), fast topics 
 physics steps per second, the real-time factor that gives, control steps per second, the mean and max wait for
 an answer, and the timeouts (which must be 0). A free-running run without a controller gives the ceiling.
 
-    export AMENT_PREFIX_PATH=/work/venv; /work/venv/bin/python bench/bench_lockstep.py [--periods 1 5 10]
+    source scripts/env.sh; python bench/bench_lockstep.py [--periods 1 5 10]
 """
 from __future__ import annotations
 

@@ -6,7 +6,7 @@
   process (one Simulation per speed, in sequence, as a design study runs them), read from the child's
   rusage (ru_maxrss) when it exits, through a small launcher process (see _LAUNCHER).
 
-    AMENT_PREFIX_PATH=/work/venv /work/venv/bin/python bench/bench_memory.py [--points 64] [--long 60]
+    source scripts/env.sh; python bench/bench_memory.py [--points 64] [--long 60]
 """
 from __future__ import annotations
 

@@ -1,8 +1,8 @@
 """All benchmarks of issue 5 (and issue 4's recording cost) with one command: a table and bench/results.json.
 
-    export AMENT_PREFIX_PATH=/work/venv
-    /work/venv/bin/python bench/run.py            # full: ~50 min (a 5-min live run, 4 1-min live runs, a 30-min memory run)
-    /work/venv/bin/python bench/run.py --quick    # < 1 min (~45 s): short runs, no loop stage, no sweep
+    source scripts/env.sh                 # after scripts/setup_env.sh: the venv, AMENT_PREFIX_PATH, local-only DDS
+    python bench/run.py                   # full: ~50 min (a 5-min live run, 4 1-min live runs, a 30-min memory run)
+    python bench/run.py --quick           # < 1 min (45-56 s here): short runs, no loop stage, no sweep
 
 Stages, in this order (each one alone on the machine; results.json is rewritten after each, so an interrupted
 run keeps what it measured):
