@@ -95,11 +95,8 @@ def step_cost(element_length_m: float, time_step_s: float, speed_kmh: float = SP
             "active_set_failures": sim.active_set_failures}
 
 
-def batch_rtf(speed_kmh: float = SPEED_KMH, **overrides) -> dict:
-    """One full pass (construction included): simulated seconds per CPU second."""
-    cfg = load_model_config(SEED)
-    if overrides:
-        cfg = cfg.with_overrides(**overrides)
+def timed_pass(cfg, speed_kmh: float) -> tuple[Simulation, dict]:
+    """One full pass (construction included) on a new Simulation: its CPU and wall times and real-time factors."""
     t_wall, t_cpu = time.perf_counter(), time.process_time()
     sim = Simulation(cfg, speed_kmh=speed_kmh, end="line")
     setup = time.process_time() - t_cpu
@@ -109,10 +106,16 @@ def batch_rtf(speed_kmh: float = SPEED_KMH, **overrides) -> dict:
         steps += 1
     cpu = time.process_time() - t_cpu
     wall = time.perf_counter() - t_wall
-    return {"speed_kmh": speed_kmh, "element_length_m": cfg.simulation.element_length_m,
-            "time_step_s": sim.dt, "unknowns": sim.model.n_free, "steps": steps, "simulated_s": sim.time_s,
-            "setup_cpu_s": setup, "cpu_s": cpu, "wall_s": wall, "batch_rtf": sim.time_s / cpu,
-            "step_us_first_pass": 1e6 * (cpu - setup) / steps}
+    return sim, {"speed_kmh": speed_kmh, "element_length_m": cfg.simulation.element_length_m,
+                 "time_step_s": sim.dt, "unknowns": sim.model.n_free, "steps": steps, "simulated_s": sim.time_s,
+                 "setup_cpu_s": setup, "cpu_s": cpu, "wall_s": wall, "batch_rtf": sim.time_s / cpu,
+                 "batch_rtf_stepping": sim.time_s / (cpu - setup), "step_us_first_pass": 1e6 * (cpu - setup) / steps}
+
+
+def batch_rtf(speed_kmh: float = SPEED_KMH, **overrides) -> dict:
+    """timed_pass() of the seed line (simulated seconds per CPU second), with `overrides` of its settings."""
+    cfg = load_model_config(SEED)
+    return timed_pass(cfg.with_overrides(**overrides) if overrides else cfg, speed_kmh)[1]
 
 
 def _modal_cfg():
@@ -172,19 +175,8 @@ def median_pass(run_pass, passes: int) -> dict:
 
 def batch_rtf_reduced(speed_kmh: float = SPEED_KMH) -> dict:
     """batch_rtf() of the modal method (basis from the cache)."""
-    t_wall, t_cpu = time.perf_counter(), time.process_time()
-    sim = Simulation(_modal_cfg(), speed_kmh=speed_kmh, end="line")
-    setup = time.process_time() - t_cpu
-    steps = 0
-    while not sim.finished:
-        sim.step()
-        steps += 1
-    cpu = time.process_time() - t_cpu
-    return {"speed_kmh": speed_kmh, "method": "modal", "cutoff_hz": sim.cutoff_hz, "n_modes": sim.basis.n_modes,
-            "element_length_m": sim.cfg.simulation.element_length_m, "time_step_s": sim.dt, "steps": steps,
-            "simulated_s": sim.time_s, "setup_cpu_s": setup, "cpu_s": cpu, "wall_s": time.perf_counter() - t_wall,
-            "batch_rtf": sim.time_s / cpu, "batch_rtf_stepping": sim.time_s / (cpu - setup),
-            "step_us_first_pass": 1e6 * (cpu - setup) / steps}
+    sim, result = timed_pass(_modal_cfg(), speed_kmh)
+    return {**result, "method": "modal", "cutoff_hz": sim.cutoff_hz, "n_modes": sim.basis.n_modes}
 
 
 def machine() -> dict:
@@ -230,6 +222,11 @@ def run(quick: bool = False) -> dict:
     return result
 
 
+def _passes(batch: dict) -> str:
+    rtfs = batch.get("passes_rtf", ())
+    return f'; median of {len(rtfs)} passes: {", ".join(f"{v:.1f}" for v in rtfs)}' if len(rtfs) > 1 else ''
+
+
 def print_table(result: dict) -> None:
     rows = list(result["step_cost"])
     if "step_cost_converged" in result:
@@ -244,9 +241,7 @@ def print_table(result: dict) -> None:
             print(f'batch, full pass at {b["speed_kmh"]:g} km/h, element {b["element_length_m"]:g} m, '
                   f'dt {1e3 * b["time_step_s"]:g} ms: real-time factor {b["batch_rtf"]:.1f} '
                   f'({b["simulated_s"]:.2f} s simulated in {b["cpu_s"]:.2f} s CPU, setup {b["setup_cpu_s"]:.2f} s; '
-                  f'{b["step_us_first_pass"]:.0f} us per step on the first pass)'
-                  + (f'; median of {len(b["passes_rtf"])} passes: '
-                     f'{", ".join(f"{v:.1f}" for v in b["passes_rtf"])}' if len(b.get("passes_rtf", ())) > 1 else ''))
+                  f'{b["step_us_first_pass"]:.0f} us per step on the first pass){_passes(b)}')
     if result.get("batch_reduced"):
         r, b, d = result["reduced_step_cost"], result["batch_reduced"], result["batch_direct_beside_reduced"]
         print(f'reduced (modal, {b["n_modes"]} modes <= {b["cutoff_hz"]:g} Hz, 0.5 m, 1 ms): step {r["reduced_step_us"]:.1f} us '

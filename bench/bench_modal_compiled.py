@@ -59,32 +59,38 @@ def common_step(e1, e3, q, W, G, phi_e, phi_g_e, n, a, r0, D, kk, kd, dres_n, t0
     return p, lowest
 
 
-cfg = load_model_config(ROOT / 'config' / 'seed_ktx.yaml').with_overrides(element_length_m=1.0, time_step_s=0.002)
-cfg = cfg.with_numerics(method='modal')
-sim = Simulation(cfg, speed_kmh=200.0, end='line')   # 200 km/h: droppers stay taut, the common case throughout
-while sim.position_m.max() < 4 * cfg.line.span_length_m:
-    sim.step()
-c = sim._contacts[0]
-el = c.element
-nm = sim._q.size
-args = dict(e1=sim._e1, e3=sim._e3, q=sim._q.copy(), W=sim._W.copy(), G=sim._G.copy(),
-            phi_e=np.ascontiguousarray(el.phi), phi_g_e=np.ascontiguousarray(el.phi_g), n=c.n.copy(),
-            a=float(sim._contact_diag[0] + c.n @ el.block @ c.n), r0=0.1, D=sim._D, kk=sim._dropper_kk,
-            kd=sim._dropper_k, dres_n=c.n @ el.r_drop, t0=sim._dropper_t0.copy())
-q_new, du_new = np.zeros(nm), np.zeros(len(sim._dropper_kk))
-print('modes', nm, 'droppers', du_new.size, 'slack now', int(sim._slack_set_now.size))
-kern = lambda: common_step(*args.values(), q_new, du_new)
-kern()  # compile
-rng_q = np.random.default_rng(0).standard_normal(nm)
-N = 2000
-res = {'kernel': [], 'dgemv': [], 'numpy step': []}
-for rep in range(5):
-    res['kernel'].append(min(timeit.repeat(kern, number=N, repeat=3)) / N * 1e6)
-    res['dgemv'].append(min(timeit.repeat(lambda: sim._D.dot(rng_q), number=N, repeat=3)) / N * 1e6)
-    t = time.process_time()
-    for _ in range(300):
+def main() -> None:
+    cfg = load_model_config(ROOT / 'config' / 'seed_ktx.yaml').with_overrides(element_length_m=1.0, time_step_s=0.002)
+    cfg = cfg.with_numerics(method='modal')
+    sim = Simulation(cfg, speed_kmh=200.0, end='line')   # 200 km/h: droppers stay taut, the common case throughout
+    while sim.position_m.max() < 4 * cfg.line.span_length_m:
         sim.step()
-    res['numpy step'].append((time.process_time() - t) / 300 * 1e6)
-for k, v in res.items():
-    print(f'{k}: ' + ', '.join(f'{x:.1f}' for x in v) + f' us (median {np.median(v):.1f})')
-print(f'numba {numba.__version__}, numpy {np.__version__}; slack droppers at the end: {int(sim._slack_set_now.size)}')
+    c = sim._contacts[0]
+    el = c.element
+    nm = sim._q.size
+    args = dict(e1=sim._e1, e3=sim._e3, q=sim._q.copy(), W=sim._W.copy(), G=sim._G.copy(),
+                phi_e=np.ascontiguousarray(el.phi), phi_g_e=np.ascontiguousarray(el.phi_g), n=c.n.copy(),
+                a=float(sim._contact_diag[0] + c.n @ el.block @ c.n), r0=0.1, D=sim._D, kk=sim._dropper_kk,
+                kd=sim._dropper_k, dres_n=c.n @ el.r_drop, t0=sim._dropper_t0.copy())
+    q_new, du_new = np.zeros(nm), np.zeros(len(sim._dropper_kk))
+    print('modes', nm, 'droppers', du_new.size, 'slack now', int(sim._slack_set_now.size))
+    def kern():
+        return common_step(*args.values(), q_new, du_new)
+    kern()  # compile
+    rng_q = np.random.default_rng(0).standard_normal(nm)
+    N = 2000
+    res = {'kernel': [], 'dgemv': [], 'numpy step': []}
+    for rep in range(5):
+        res['kernel'].append(min(timeit.repeat(kern, number=N, repeat=3)) / N * 1e6)
+        res['dgemv'].append(min(timeit.repeat(lambda: sim._D.dot(rng_q), number=N, repeat=3)) / N * 1e6)
+        t = time.process_time()
+        for _ in range(300):
+            sim.step()
+        res['numpy step'].append((time.process_time() - t) / 300 * 1e6)
+    for k, v in res.items():
+        print(f'{k}: ' + ', '.join(f'{x:.1f}' for x in v) + f' us (median {np.median(v):.1f})')
+    print(f'numba {numba.__version__}, numpy {np.__version__}; slack droppers at the end: {int(sim._slack_set_now.size)}')
+
+
+if __name__ == '__main__':
+    main()
