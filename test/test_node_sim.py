@@ -85,8 +85,14 @@ def test_topics_types_sim_time_stamps_rates_and_clock(start_installed, probe, wa
     stamps = [stamp_ns(m.header) for m in forces[:60]]
     assert stamps[0] % (4 * DT_NS) == 0
     assert set(np.diff(stamps)) == {4 * DT_NS}
-    for other in (joints, panhead, uplift, support):
-        assert [stamp_ns(m.header) for m in other[:60]] == stamps
+    # every fast topic carries the same steps' stamps, from the first step all five subscriptions received (each
+    # subscription matches the sim's publisher on its own, so one may miss a first message the others got)
+    fast = [[stamp_ns(m.header) for m in list(c)] for c in (forces, joints, panhead, uplift, support)]
+    common_start = max(topic_stamps[0] for topic_stamps in fast)
+    aligned = [[s for s in topic_stamps if s >= common_start][:50] for topic_stamps in fast]
+    assert len(aligned[0]) == 50 and set(np.diff(aligned[0])) == {4 * DT_NS}
+    for other in aligned[1:]:
+        assert other == aligned[0]
     # the profile at 20 Hz of simulated time
     profile_stamps = [stamp_ns(m.markers[0].header) for m in profiles[:3]]
     assert set(np.diff(profile_stamps)) == {50 * DT_NS}
