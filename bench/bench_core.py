@@ -195,7 +195,8 @@ def machine() -> dict:
 def run(quick: bool = False) -> dict:
     cfg = load_model_config(SEED)
     dt, default_h = cfg.simulation.time_step_s, cfg.simulation.element_length_m
-    lengths = (1.0, 0.5) if quick else (1.0, 0.5, 0.25)
+    # quick: the default mesh only (its 1 m row is the converged one below, at 2 ms), to stay within a minute
+    lengths = (default_h,) if quick else (1.0, 0.5, 0.25)
     steps = [step_cost(h, dt, blocks=3 if quick else 7) for h in lengths]
     default = next((s for s in steps if s["element_length_m"] == default_h), None) or \
         step_cost(default_h, dt, blocks=3 if quick else 7)
@@ -213,7 +214,8 @@ def run(quick: bool = False) -> dict:
         steps_r = reduced_step_cost(blocks=3 if quick else 7)
         batch_r = batch_rtf_reduced()
         # the direct pass again, right after the reduced one: the two RTFs side by side under the same load
-        direct_again = batch_rtf()
+        # (quick: the direct pass above, seconds before)
+        direct_again = batch if quick else batch_rtf()
         result.update(reduced_step_cost=steps_r, batch_reduced=batch_r, batch_direct_beside_reduced=direct_again,
                       reduced_step_us=steps_r["reduced_step_us"], reduced_to_direct=steps_r["reduced_to_direct"],
                       reduced_step_ratio=steps_r["reduced_step_ratio"], batch_rtf_reduced=batch_r["batch_rtf"],
@@ -259,7 +261,7 @@ def print_table(result: dict) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="1 and 0.5 m only, fewer blocks")
+    ap.add_argument("--quick", action="store_true", help="the default mesh and the converged 1 m / 2 ms only, fewer blocks, one pass")
     ap.add_argument("--out", default=str(ROOT / "bench" / "results_core.json"))
     args = ap.parse_args(argv)
     result = run(args.quick)

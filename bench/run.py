@@ -2,7 +2,7 @@
 
     source scripts/env.sh                 # after scripts/setup_env.sh: the venv, AMENT_PREFIX_PATH, local-only DDS
     python bench/run.py                   # full: ~50 min (a 5-min live run, 4 1-min live runs, a 30-min memory run)
-    python bench/run.py --quick           # < 1 min (45-56 s here): short runs, no loop stage, no sweep
+    python bench/run.py --quick           # < 1 min (49 s on the slow EPYC host): short runs, no loop stage, no sweep
 
 Stages, in this order (each one alone on the machine; results.json is rewritten after each, so an interrupted
 run keeps what it measured):
@@ -43,8 +43,9 @@ from node_runs import REPO_ROOT  # noqa: E402  (also makes DDS local for this pr
 FULL = dict(loop_s=5.0, loop_pairs=3, live_s=300.0, memory_s=1800.0, throughput_s=20.0, throughput_pairs=3, sweep_points=64,
             live_recording_s=60.0, live_recording_pairs=2, sweep_parallel_points=8, sweep_parallel_pairs=2,
             sweep_reuse_points=8, sweep_reuse_pairs=2)
-#: within a minute (issue 5): no loop stage (its comparison needs seconds per run to mean anything), short runs
-QUICK = dict(loop_s=0.0, loop_pairs=0, live_s=15.0, memory_s=0.0, throughput_s=2.0, throughput_pairs=1, sweep_points=0,
+#: within a minute (issue 5), with a margin for a slow host: no loop stage (its comparison needs seconds per run
+#: to mean anything), short runs, the core stage's short plan (bench_core.run(quick=True))
+QUICK = dict(loop_s=0.0, loop_pairs=0, live_s=10.0, memory_s=0.0, throughput_s=2.0, throughput_pairs=1, sweep_points=0,
              live_recording_s=2.0, live_recording_pairs=1, sweep_parallel_points=0, sweep_parallel_pairs=0,
              sweep_reuse_points=0, sweep_reuse_pairs=0)
 
@@ -218,6 +219,7 @@ def main(argv=None) -> int:
     plan = QUICK if args.quick else FULL
     os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
 
+    started = time.perf_counter()
     results: dict = {'benchmark': 'bench/run.py', 'mode': 'quick' if args.quick else 'full',
                      'started': time.strftime('%Y-%m-%dT%H:%M:%S%z'), 'machine': machine(), 'plan': plan,
                      'stages': {}}
@@ -289,12 +291,13 @@ def main(argv=None) -> int:
         stages['memory'] = {k: stages['live'][k] for k in ('wall_s', 'rss_mb')}   # quick: the live run's RSS
         save()
     results['finished'] = time.strftime('%Y-%m-%dT%H:%M:%S%z')
+    results['wall_s'] = time.perf_counter() - started
     save()
     print(table(results))
     print(f'machine: {results["machine"]["cpu_model"]}, {results["machine"]["cpus"]} CPUs, Python '
           f'{results["machine"]["python"]}, numpy {results["machine"]["numpy"]}; load average at start '
           f'{results["machine"]["load_average_at_start"][0]:.2f}')
-    print(f'wrote {out_path}')
+    print(f'took {results["wall_s"]:.0f} s; wrote {out_path}')
     return 1 if results.get('errors') else 0
 
 
