@@ -74,15 +74,23 @@ def cpu_per_call(fn, calls: int) -> float:
     return (time.process_time() - t) / calls
 
 
-def step_cost(element_length_m: float, time_step_s: float, speed_kmh: float = SPEED_KMH,
-              blocks: int = 7, steps_per_block: int = 300, fast: bool = True) -> dict:
-    """Median CPU time per step (continuous mode, steady state) and per bare dpbtrs."""
+def steady_simulation(element_length_m: float, time_step_s: float, speed_kmh: float = SPEED_KMH,
+                      fast: bool = True) -> Simulation:
+    """The seed line in continuous mode, stepped one span past its first recycling: every contact element and
+    slack set of the span cycle built, as in a long live run."""
     cfg = load_model_config(SEED).with_overrides(element_length_m=element_length_m, time_step_s=time_step_s)
     sim = Simulation(cfg, speed_kmh=speed_kmh, continuous=True, fast=fast)
     line = cfg.line
-    warm_until = (line.n_spans // 2 + 2) * line.span_length_m  # one span past the first recycling
+    warm_until = (line.n_spans // 2 + 2) * line.span_length_m
     while sim.position_m.max() < warm_until:
         sim.step()
+    return sim
+
+
+def step_cost(element_length_m: float, time_step_s: float, speed_kmh: float = SPEED_KMH,
+              blocks: int = 7, steps_per_block: int = 300, fast: bool = True) -> dict:
+    """Median CPU time per step (continuous mode, steady state) and per bare dpbtrs."""
+    sim = steady_simulation(element_length_m, time_step_s, speed_kmh, fast)
     rhs = np.random.default_rng(0).standard_normal(sim.model.n_free) * 1e-3
     step_t, solve_t = [], []
     for _ in range(blocks):

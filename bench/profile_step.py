@@ -1,0 +1,120 @@
+"""Where one direct step's time goes (issue 5: profile before optimising): CPU per step of each part of
+``Simulation.step`` on the fast path, in its steady state, beside one bare ``dpbtrs`` (the bound of
+bench_core.py).
+
+The parts are the methods the fast path calls (simulation.py, constraints.py), timed by wrapping each one on the
+instance with a perf_counter accumulator; a part's time includes the parts it calls (indented in the table). The
+wrappers cost time of their own: blocks of steps with and without them, and of bare dpbtrs, are alternated on the
+same simulation, and the table gives both step costs (medians of the blocks; the parts are means over the wrapped
+blocks). Not a test: the numbers depend on the machine.
+
+    source scripts/env.sh; python bench/profile_step.py [--element-length 0.5] [--time-step 0.001] [--steps 3000]
+                                                         [--json FILE]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+from scipy.linalg.lapack import dpbtrs
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_core import SPEED_KMH, cpu_per_call, machine, steady_simulation  # noqa: E402
+
+#: (part, depth): the fast path's calls in the order a step makes them; depth 1 parts are inside "advance"
+PARTS = (("_set_actuator", 0), ("_advance_fast", 0), ("_three_level_predictor", 1), ("_pantograph_predictor_fast", 1),
+         ("_contact_points_fast", 1), ("solver.solve", 1), ("_advance_catenary_fast", 1), ("_M_accumulate", 2),
+         ("_fast_loads", 2), ("_result", 0), ("_feed_running_statistics", 0), ("_recycle_span_if_due", 0))
+
+
+class PartTimers:
+    """perf_counter accumulators around the fast path's parts of one Simulation, switched on and off."""
+
+    def __init__(self, sim):
+        self.totals: Counter = Counter()
+        self._originals = []
+        for label, _ in PARTS:
+            owner, name = (sim._solver, "solve") if label == "solver.solve" else (sim, label)
+            self._originals.append((owner, name, owner.__dict__.get(name), self._timed(getattr(owner, name), label)))
+
+    def _timed(self, inner, label: str):
+        totals, clock = self.totals, time.perf_counter
+
+        def timed(*args, **kwargs):
+            t = clock()
+            try:
+                return inner(*args, **kwargs)
+            finally:
+                totals[label] += clock() - t
+        return timed
+
+    def on(self) -> None:
+        for owner, name, _, timed in self._originals:
+            setattr(owner, name, timed)
+
+    def off(self) -> None:
+        for owner, name, original, _ in self._originals:
+            if original is None:  # a method: the class's again
+                delattr(owner, name)
+            else:  # an attribute of the instance (a callable made at construction)
+                setattr(owner, name, original)
+
+
+def profile(element_length_m: float, time_step_s: float, steps: int = 3000, speed_kmh: float = SPEED_KMH,
+            blocks: int = 5) -> dict:
+    """Blocks of steps with and without the timers, and of bare dpbtrs, alternated (medians of the blocks)."""
+    sim = steady_simulation(element_length_m, time_step_s, speed_kmh)
+    rhs = np.random.default_rng(0).standard_normal(sim.model.n_free) * 1e-3
+    timers = PartTimers(sim)
+    per_block = max(1, steps // blocks)
+    plain, wrapped, bound = [], [], []
+    for _ in range(blocks):
+        plain.append(cpu_per_call(sim.step, per_block))
+        bound.append(cpu_per_call(lambda: dpbtrs(sim._factor, rhs), per_block))
+        timers.on()
+        wrapped.append(cpu_per_call(sim.step, per_block))
+        timers.off()
+    n = blocks * per_block
+    plain_us, wrapped_us, bound_us = (1e6 * float(np.median(t)) for t in (plain, wrapped, bound))
+    parts = [{"part": label, "depth": depth, "us": 1e6 * timers.totals[label] / n} for label, depth in PARTS]
+    return {"element_length_m": element_length_m, "time_step_s": time_step_s, "speed_kmh": speed_kmh,
+            "unknowns": sim.model.n_free, "steps": n, "step_us": plain_us, "step_us_wrapped": wrapped_us,
+            "lapack_bound_us": bound_us, "ratio": float(np.median(np.array(plain) / np.array(bound))),
+            "parts": parts, "machine": machine()}
+
+
+def print_table(r: dict) -> None:
+    print(f'direct step at {r["element_length_m"]:g} m, {1e3 * r["time_step_s"]:g} ms, {r["speed_kmh"]:g} km/h '
+          f'({r["unknowns"]} unknowns), steady state, {r["steps"]} steps; CPU us per step')
+    print(f'{"part":<34} {"us":>7} {"% of step":>9}')
+    for p in r["parts"]:
+        name = "  " * p["depth"] + p["part"]
+        print(f'{name:<34} {p["us"]:>7.1f} {100 * p["us"] / r["step_us_wrapped"]:>8.0f}%')
+    print(f'{"step, parts wrapped":<34} {r["step_us_wrapped"]:>7.1f}')
+    print(f'{"step, unwrapped":<34} {r["step_us"]:>7.1f}   (wrappers: {r["step_us_wrapped"] - r["step_us"]:.1f})')
+    print(f'{"bare dpbtrs (bound)":<34} {r["lapack_bound_us"]:>7.1f}   (step / bound {r["ratio"]:.2f})')
+    m = r["machine"]
+    print(f'machine: {m["cpu"]}, {m["cpus"]} CPUs, load {m["load_avg_1min"]:.2f}; numpy {m["numpy"]}')
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--element-length", type=float, default=0.5)
+    ap.add_argument("--time-step", type=float, default=0.001)
+    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--json", help="also write the figures here")
+    args = ap.parse_args(argv)
+    result = profile(args.element_length, args.time_step, args.steps)
+    print_table(result)
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
