@@ -241,3 +241,28 @@ def test_wave_speed_relation_beam_faster_than_string():
     assert np.all(np.diff(c_beam) > 0)
     k = beam.tensioned_beam_wave_number(20000.0, 322.2, 1.33, omega)
     np.testing.assert_allclose(omega / k, c_beam, rtol=1e-10)
+
+
+def test_element_matrices_of_many_lengths_are_each_elements_own_and_right_for_rigid_motion():
+    """One call builds every element of a model: each matrix is the one of its own length, the mass matrix carries
+    the element's mass, neither stiffness resists a rigid translation, the bending one no rigid rotation either (the
+    tension one gives the ends the tension's transverse component), and the gravity load sums to the element's
+    weight."""
+    lengths = np.array([0.25, 0.5, 1.0, 0.731])
+    m, ei, t, q = 1.35, 195.0, 2.0e4, -13.2
+    built = {"mass": beam.mass_matrix(m, lengths), "bending": beam.bending_stiffness(ei, lengths),
+             "tension": beam.tension_stiffness(t, lengths), "load": beam.uniform_load(q, lengths)}
+    assert built["mass"].shape == (4, 4, 4) and built["load"].shape == (4, 4)
+    for i, l in enumerate(lengths):
+        np.testing.assert_array_equal(built["mass"][i], beam.mass_matrix(m, l))
+        np.testing.assert_array_equal(built["bending"][i], beam.bending_stiffness(ei, l))
+        np.testing.assert_array_equal(built["tension"][i], beam.tension_stiffness(t, l))
+        np.testing.assert_array_equal(built["load"][i], beam.uniform_load(q, l))
+        translation, rotation = np.array([1.0, 0.0, 1.0, 0.0]), np.array([0.0, 1.0, l, 1.0])
+        assert translation @ built["mass"][i] @ translation == pytest.approx(m * l, rel=1e-12)
+        for k in (built["bending"][i], built["tension"][i]):
+            np.testing.assert_allclose(k @ translation, 0.0, atol=1e-9 * np.abs(k).max())
+        np.testing.assert_allclose(built["bending"][i] @ rotation, 0.0, atol=1e-9 * np.abs(built["bending"][i]).max())
+        # a rotated tensioned element: its ends carry the tension's transverse component, T per unit slope
+        np.testing.assert_allclose(built["tension"][i] @ rotation, [-t, 0.0, t, 0.0], rtol=1e-12, atol=1e-9 * t)
+        assert built["load"][i] @ translation == pytest.approx(q * l, rel=1e-12)

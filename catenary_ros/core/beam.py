@@ -9,9 +9,19 @@ from __future__ import annotations
 import numpy as np
 
 
-def mass_matrix(mass_per_length: float, length: float) -> np.ndarray:
-    l = length
-    return mass_per_length * l / 420.0 * np.array([
+def _entries(rows) -> np.ndarray:
+    """A 4 x 4 matrix (or vector) whose entries are numbers or arrays of one shape: shape + (4, 4) (or + (4,))."""
+    if isinstance(rows[0], (list, tuple)):
+        return np.stack([_entries(row) for row in rows], axis=-2)
+    return np.stack(np.broadcast_arrays(*rows), axis=-1)
+
+
+# The element matrices take one length or an array of lengths (one matrix per element, stacked on the first axes):
+# a model's elements are built in one call each, not in a Python loop over thousands of elements.
+
+def mass_matrix(mass_per_length: float, length) -> np.ndarray:
+    l = np.asarray(length, dtype=float)
+    return (mass_per_length * l / 420.0)[..., None, None] * _entries([
         [156.0, 22.0 * l, 54.0, -13.0 * l],
         [22.0 * l, 4.0 * l * l, 13.0 * l, -3.0 * l * l],
         [54.0, 13.0 * l, 156.0, -22.0 * l],
@@ -19,9 +29,9 @@ def mass_matrix(mass_per_length: float, length: float) -> np.ndarray:
     ])
 
 
-def bending_stiffness(ei: float, length: float) -> np.ndarray:
-    l = length
-    return ei / l ** 3 * np.array([
+def bending_stiffness(ei: float, length) -> np.ndarray:
+    l = np.asarray(length, dtype=float)
+    return (ei / l ** 3)[..., None, None] * _entries([
         [12.0, 6.0 * l, -12.0, 6.0 * l],
         [6.0 * l, 4.0 * l * l, -6.0 * l, 2.0 * l * l],
         [-12.0, -6.0 * l, 12.0, -6.0 * l],
@@ -29,9 +39,9 @@ def bending_stiffness(ei: float, length: float) -> np.ndarray:
     ])
 
 
-def tension_stiffness(tension: float, length: float) -> np.ndarray:
-    l = length
-    return tension / (30.0 * l) * np.array([
+def tension_stiffness(tension: float, length) -> np.ndarray:
+    l = np.asarray(length, dtype=float)
+    return (tension / (30.0 * l))[..., None, None] * _entries([
         [36.0, 3.0 * l, -36.0, 3.0 * l],
         [3.0 * l, 4.0 * l * l, -3.0 * l, -l * l],
         [-36.0, -3.0 * l, 36.0, -3.0 * l],
@@ -39,10 +49,10 @@ def tension_stiffness(tension: float, length: float) -> np.ndarray:
     ])
 
 
-def uniform_load(q: float, length: float) -> np.ndarray:
+def uniform_load(q: float, length) -> np.ndarray:
     """Consistent nodal loads of a uniform line load q [N/m]."""
-    l = length
-    return q * l * np.array([0.5, l / 12.0, 0.5, -l / 12.0])
+    l = np.asarray(length, dtype=float)
+    return (q * l)[..., None] * _entries([0.5, l / 12.0, 0.5, -l / 12.0])
 
 
 def shape_functions(xi, length: float) -> np.ndarray:

@@ -66,13 +66,21 @@ def single_wire_matrices(wire, x: np.ndarray) -> tuple[sp.csr_matrix, sp.csr_mat
     le = np.diff(x)
     i = np.arange(n - 1)
     dofs = np.stack([2 * i, 2 * i + 1, 2 * i + 2, 2 * i + 3], axis=1)
+    kb, me, fe = element_arrays(wire, le)
     k, m = SparseAssembler(2 * n), SparseAssembler(2 * n)
-    k.add_blocks(dofs, np.array([beam.bending_stiffness(wire.bending_stiffness_n_m2, l)
-                                 + beam.tension_stiffness(wire.tension_n, l) for l in le]))
-    m.add_blocks(dofs, np.array([beam.mass_matrix(wire.mass_per_length_kg_m, l) for l in le]))
+    k.add_blocks(dofs, kb)
+    m.add_blocks(dofs, me)
     f = np.zeros(2 * n)
-    np.add.at(f, dofs, np.array([beam.uniform_load(-wire.mass_per_length_kg_m * GRAVITY, l) for l in le]))
+    np.add.at(f, dofs, fe)
     return k.tocsr(), m.tocsr(), f
+
+
+def element_arrays(wire, lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every element's stiffness (bending + tension) and consistent mass, (n, 4, 4), and gravity load, (n, 4), of a
+    wire with elements of the given lengths."""
+    kb = beam.bending_stiffness(wire.bending_stiffness_n_m2, lengths) + beam.tension_stiffness(wire.tension_n, lengths)
+    return kb, beam.mass_matrix(wire.mass_per_length_kg_m, lengths), \
+        beam.uniform_load(-wire.mass_per_length_kg_m * GRAVITY, lengths)
 
 
 @dataclass(frozen=True)
@@ -164,10 +172,7 @@ class CatenaryModel:
         i = np.arange(self.n_nodes - 1)
         dofs = np.stack([stride * i + offset_w, stride * i + offset_t,
                          stride * (i + 1) + offset_w, stride * (i + 1) + offset_t], axis=1)
-        kb = np.array([beam.bending_stiffness(wire.bending_stiffness_n_m2, l)
-                       + beam.tension_stiffness(wire.tension_n, l) for l in le])
-        me = np.array([beam.mass_matrix(wire.mass_per_length_kg_m, l) for l in le])
-        fe = np.array([beam.uniform_load(-wire.mass_per_length_kg_m * GRAVITY, l) for l in le])
+        kb, me, fe = element_arrays(wire, le)
         k = SparseAssembler(n_nodes_dofs)
         k.add_blocks(dofs, kb)
         m = SparseAssembler(n_nodes_dofs)
