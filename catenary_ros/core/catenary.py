@@ -62,25 +62,25 @@ def build_node_grid(cfg: ModelConfig, element_length: float) -> tuple[np.ndarray
 def single_wire_matrices(wire, x: np.ndarray) -> tuple[sp.csr_matrix, sp.csr_matrix, np.ndarray]:
     """Stiffness, consistent mass and gravity load of one tensioned beam on
     nodes ``x``, DOFs (w_0, theta_0, w_1, theta_1, ...), no supports."""
-    n = len(x)
-    le = np.diff(x)
-    i = np.arange(n - 1)
-    dofs = np.stack([2 * i, 2 * i + 1, 2 * i + 2, 2 * i + 3], axis=1)
-    kb, me, fe = element_arrays(wire, le)
-    k, m = SparseAssembler(2 * n), SparseAssembler(2 * n)
-    k.add_blocks(dofs, kb)
-    m.add_blocks(dofs, me)
-    f = np.zeros(2 * n)
-    np.add.at(f, dofs, fe)
+    k, m, f = wire_matrices(wire, np.diff(x), 2 * len(x))
     return k.tocsr(), m.tocsr(), f
 
 
-def element_arrays(wire, lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Every element's stiffness (bending + tension) and consistent mass, (n, 4, 4), and gravity load, (n, 4), of a
-    wire with elements of the given lengths."""
-    kb = beam.bending_stiffness(wire.bending_stiffness_n_m2, lengths) + beam.tension_stiffness(wire.tension_n, lengths)
-    return kb, beam.mass_matrix(wire.mass_per_length_kg_m, lengths), \
-        beam.uniform_load(-wire.mass_per_length_kg_m * GRAVITY, lengths)
+def wire_matrices(wire, lengths: np.ndarray, n_dofs: int, offset_w: int = 0, offset_t: int = 1, stride: int = 2):
+    """Element stiffness (bending + tension), consistent mass and gravity load of one wire with elements of the
+    given lengths, on a DOF layout: node i's w and theta are DOFs stride i + offset_w and stride i + offset_t of
+    n_dofs. (stiffness and mass assemblers, load vector); every element's matrix made in one call (beam.*)."""
+    i = np.arange(len(lengths))
+    dofs = np.stack([stride * i + offset_w, stride * i + offset_t,
+                     stride * (i + 1) + offset_w, stride * (i + 1) + offset_t], axis=1)
+    k = SparseAssembler(n_dofs)
+    k.add_blocks(dofs, beam.bending_stiffness(wire.bending_stiffness_n_m2, lengths)
+                 + beam.tension_stiffness(wire.tension_n, lengths))
+    m = SparseAssembler(n_dofs)
+    m.add_blocks(dofs, beam.mass_matrix(wire.mass_per_length_kg_m, lengths))
+    f = np.zeros(n_dofs)
+    np.add.at(f, dofs, beam.uniform_load(-wire.mass_per_length_kg_m * GRAVITY, lengths))
+    return k, m, f
 
 
 @dataclass(frozen=True)
@@ -167,19 +167,8 @@ class CatenaryModel:
 
     # ------------------------------------------------------------------
     def _wire_matrices(self, wire, n_nodes_dofs: int, offset_w: int, offset_t: int, stride: int):
-        """Element stiffness, mass and gravity load of one wire on a DOF layout."""
-        le = self.element_lengths
-        i = np.arange(self.n_nodes - 1)
-        dofs = np.stack([stride * i + offset_w, stride * i + offset_t,
-                         stride * (i + 1) + offset_w, stride * (i + 1) + offset_t], axis=1)
-        kb, me, fe = element_arrays(wire, le)
-        k = SparseAssembler(n_nodes_dofs)
-        k.add_blocks(dofs, kb)
-        m = SparseAssembler(n_nodes_dofs)
-        m.add_blocks(dofs, me)
-        f = np.zeros(n_nodes_dofs)
-        np.add.at(f, dofs, fe)
-        return k, m, f
+        """wire_matrices() of one wire of this model."""
+        return wire_matrices(wire, self.element_lengths, n_nodes_dofs, offset_w, offset_t, stride)
 
     def _solve_prescribed(self, k: sp.csr_matrix, f: np.ndarray, prescribed: np.ndarray, values: np.ndarray):
         """Solve K u = f + r with u fixed on ``prescribed``; return (u, reactions r there)."""
