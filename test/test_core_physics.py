@@ -11,7 +11,7 @@ from scipy.sparse.linalg import spsolve
 
 from catenary_ros.core import beam
 from catenary_ros.core.banded import BandedSPD
-from catenary_ros.core.catenary import GRAVITY, CatenaryModel, single_wire_matrices
+from catenary_ros.core.catenary import GRAVITY, CatenaryModel, PrescribedSolve, single_wire_matrices
 from catenary_ros.core.config import WireConfig, load_model_config
 from catenary_ros.core.integrator import Integrator
 from catenary_ros.core.config import IntegratorConfig
@@ -51,6 +51,27 @@ def test_string_static_deflection_under_point_load(a_frac):
     full[keep] = w
     expected = load * a * (length - a) / (tension * length)
     assert full[2 * int(np.argmin(abs(x - a)))] == pytest.approx(expected, rel=0.01)
+
+
+def test_string_sag_and_reactions_with_ends_held_for_several_loads():
+    """A tensioned string held at both ends (one at a prescribed height) under its weight: the parabola's mid-span
+    sag w L^2 / (8 T) below the chord, the reactions carrying the weight, and a second load solved on the same
+    factor (twice the weight: twice the sag)."""
+    length, tension, mass = 63.0, 20000.0, 1.35
+    x = np.linspace(0.0, length, 127)
+    wire = WireConfig(mass_per_length_kg_m=mass, tension_n=tension, bending_stiffness_n_m2=0.0)
+    k, _m, f = single_wire_matrices(wire, x)
+    ends = np.array([0, 2 * (len(x) - 1)])
+    lift = 0.2
+    held = PrescribedSolve(k, ends, np.array([0.0, lift]))
+    weight = mass * GRAVITY * length
+    for scale in (1.0, 2.0):
+        u, reactions = held.solve(scale * f)
+        chord_mid = 0.5 * lift
+        sag = chord_mid - u[2 * (len(x) // 2)]
+        assert sag == pytest.approx(scale * mass * GRAVITY * length ** 2 / (8.0 * tension), rel=1e-6)
+        assert u[ends].tolist() == [0.0, lift]
+        assert reactions.sum() == pytest.approx(scale * weight, rel=1e-9)
 
 
 def test_tensioned_pinned_beam_natural_frequencies():

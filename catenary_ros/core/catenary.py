@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import spsolve
+from scipy.sparse.linalg import splu
 
 from . import beam
 from .banded import SparseAssembler
@@ -81,6 +81,28 @@ def wire_matrices(wire, lengths: np.ndarray, n_dofs: int, offset_w: int = 0, off
     f = np.zeros(n_dofs)
     np.add.at(f, dofs, beam.uniform_load(-wire.mass_per_length_kg_m * GRAVITY, lengths))
     return k, m, f
+
+
+class PrescribedSolve:
+    """K u = f + r with u fixed to ``values`` on the DOFs ``prescribed`` (r: the reactions there), for any number
+    of loads f: the free block of K is factored once (the static equilibrium solves each wire four times)."""
+
+    def __init__(self, k: sp.csr_matrix, prescribed: np.ndarray, values: np.ndarray):
+        n = k.shape[0]
+        self.free = np.ones(n, dtype=bool)
+        self.free[prescribed] = False
+        self.prescribed, self.values = prescribed, values
+        k_free_rows = k[self.free]
+        self._lu = splu(k_free_rows[:, self.free].tocsc())
+        self._known = k_free_rows[:, prescribed] @ values
+        self._k_prescribed_rows = k[prescribed]
+
+    def solve(self, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(u, reactions on the prescribed DOFs) under the load f."""
+        u = np.zeros(len(self.free))
+        u[self.prescribed] = self.values
+        u[self.free] = self._lu.solve(f[self.free] - self._known)
+        return u, self._k_prescribed_rows @ u - f[self.prescribed]
 
 
 @dataclass(frozen=True)
@@ -170,18 +192,6 @@ class CatenaryModel:
         """wire_matrices() of one wire of this model."""
         return wire_matrices(wire, self.element_lengths, n_nodes_dofs, offset_w, offset_t, stride)
 
-    def _solve_prescribed(self, k: sp.csr_matrix, f: np.ndarray, prescribed: np.ndarray, values: np.ndarray):
-        """Solve K u = f + r with u fixed on ``prescribed``; return (u, reactions r there)."""
-        n = k.shape[0]
-        free = np.ones(n, dtype=bool)
-        free[prescribed] = False
-        u = np.zeros(n)
-        u[prescribed] = values
-        kff = k[free][:, free].tocsc()
-        u[free] = spsolve(kff, f[free] - k[free][:, prescribed] @ values)
-        reactions = k[prescribed] @ u - f[prescribed]
-        return u, reactions
-
     def _static_equilibrium(self) -> StaticEquilibrium:
         cfg = self.cfg
         n = self.n_nodes
@@ -207,16 +217,18 @@ class CatenaryModel:
             prescribed_m = np.concatenate([prescribed_m, 2 * ends + 1])
             values_m = np.concatenate([values_m, [0.0, 0.0]])
 
+        contact_solve = PrescribedSolve(kc, prescribed_c, values_c)
+        messenger_solve = PrescribedSolve(km, prescribed_m, values_m)
         length = np.full(len(self.dropper_nodes), cfg.line.encumbrance_m)
         for _ in range(4):  # dropper weight depends on its length: a short fixed point
             half_dropper = 0.5 * drop.mass_per_length_kg_m * length
             f_c = fc.copy()
             f_c[2 * self.dropper_nodes] -= (drop.clamp_mass_contact_kg + half_dropper) * GRAVITY
-            uc, reactions = self._solve_prescribed(kc, f_c, prescribed_c, values_c)
+            uc, reactions = contact_solve.solve(f_c)
             tension = reactions[len(self.support_nodes): len(held)]
             f_m = fm.copy()
             f_m[2 * self.dropper_nodes] -= tension + (drop.clamp_mass_messenger_kg + half_dropper) * GRAVITY
-            um, _ = self._solve_prescribed(km, f_m, prescribed_m, values_m)
+            um, _ = messenger_solve.solve(f_m)
             length = um[2 * self.dropper_nodes] - uc[2 * self.dropper_nodes]
 
         if np.any(tension <= 0.0):
