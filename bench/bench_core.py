@@ -74,6 +74,12 @@ def cpu_per_call(fn, calls: int) -> float:
     return (time.process_time() - t) / calls
 
 
+def bare_solve(sim: Simulation):
+    """The bound: one bare dpbtrs of ``sim``'s factored effective matrix, on a fixed right-hand side (a callable)."""
+    rhs = np.random.default_rng(0).standard_normal(sim.model.n_free) * 1e-3
+    return lambda: dpbtrs(sim._factor, rhs)
+
+
 def steady_simulation(element_length_m: float, time_step_s: float, speed_kmh: float = SPEED_KMH,
                       fast: bool = True) -> Simulation:
     """The seed line in continuous mode, stepped one span past its first recycling: every contact element and
@@ -91,11 +97,11 @@ def step_cost(element_length_m: float, time_step_s: float, speed_kmh: float = SP
               blocks: int = 7, steps_per_block: int = 300, fast: bool = True) -> dict:
     """Median CPU time per step (continuous mode, steady state) and per bare dpbtrs."""
     sim = steady_simulation(element_length_m, time_step_s, speed_kmh, fast)
-    rhs = np.random.default_rng(0).standard_normal(sim.model.n_free) * 1e-3
+    solve = bare_solve(sim)
     step_t, solve_t = [], []
     for _ in range(blocks):
         step_t.append(cpu_per_call(sim.step, steps_per_block))
-        solve_t.append(cpu_per_call(lambda: dpbtrs(sim._factor, rhs), steps_per_block))
+        solve_t.append(cpu_per_call(solve, steps_per_block))
     step_us, solve_us = 1e6 * float(np.median(step_t)), 1e6 * float(np.median(solve_t))
     ratio = float(np.median(np.array(step_t) / np.array(solve_t)))
     return {"element_length_m": element_length_m, "time_step_s": time_step_s, "unknowns": sim.model.n_free,
@@ -154,14 +160,14 @@ def reduced_step_cost(blocks: int = 7, steps_per_block: int = 300, speed_kmh: fl
     for sim in (direct, reduced):
         while sim.position_m.max() < 2 * span:
             sim.step()
-    rhs = np.random.default_rng(0).standard_normal(direct.model.n_free) * 1e-3
+    solve = bare_solve(direct)
     red_t, dir_t, solve_t, prod_t = [], [], [], []
     for _ in range(blocks):
         if reduced.position_m.max() > 8 * span - steps_per_block * reduced.dt * reduced.speed_mps:
             break
         red_t.append(cpu_per_call(reduced.step, steps_per_block))
         dir_t.append(cpu_per_call(direct.step, steps_per_block))
-        solve_t.append(cpu_per_call(lambda: dpbtrs(direct._factor, rhs), steps_per_block))
+        solve_t.append(cpu_per_call(solve, steps_per_block))
         # the reduced step's floor: its one product of the modes with every dropper (the slack test), bare
         prod_t.append(cpu_per_call(lambda: reduced._D.dot(reduced._q), steps_per_block))
     red, dirs, sol, prod = np.array(red_t), np.array(dir_t), np.array(solve_t), np.array(prod_t)

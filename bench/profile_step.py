@@ -21,12 +21,12 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
-from scipy.linalg.lapack import dpbtrs
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_core import SPEED_KMH, cpu_per_call, machine, steady_simulation  # noqa: E402
+from bench_core import SPEED_KMH, bare_solve, cpu_per_call, machine, steady_simulation  # noqa: E402
 
-#: (part, depth): the fast path's calls in the order a step makes them; depth 1 parts are inside "advance"
+#: (part, depth): the fast path's calls in the order a step makes them; depth 1 parts are inside _advance_fast,
+#: depth 2 ones inside _advance_catenary_fast
 PARTS = (("_set_actuator", 0), ("_advance_fast", 0), ("_three_level_predictor", 1), ("_pantograph_predictor_fast", 1),
          ("_contact_points_fast", 1), ("solver.solve", 1), ("_advance_catenary_fast", 1), ("_M_accumulate", 2),
          ("_fast_loads", 2), ("_result", 0), ("_feed_running_statistics", 0), ("_recycle_span_if_due", 0))
@@ -69,13 +69,13 @@ def profile(element_length_m: float, time_step_s: float, steps: int = 3000, spee
             blocks: int = 5) -> dict:
     """Blocks of steps with and without the timers, and of bare dpbtrs, alternated (medians of the blocks)."""
     sim = steady_simulation(element_length_m, time_step_s, speed_kmh)
-    rhs = np.random.default_rng(0).standard_normal(sim.model.n_free) * 1e-3
+    solve = bare_solve(sim)
     timers = PartTimers(sim)
     per_block = max(1, steps // blocks)
     plain, wrapped, bound = [], [], []
     for _ in range(blocks):
         plain.append(cpu_per_call(sim.step, per_block))
-        bound.append(cpu_per_call(lambda: dpbtrs(sim._factor, rhs), per_block))
+        bound.append(cpu_per_call(solve, per_block))
         timers.on()
         wrapped.append(cpu_per_call(sim.step, per_block))
         timers.off()
