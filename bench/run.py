@@ -2,7 +2,7 @@
 
     source scripts/env.sh                 # after scripts/setup_env.sh: the venv, AMENT_PREFIX_PATH, local-only DDS
     python bench/run.py                   # full: ~50 min (a 5-min live run, 4 1-min live runs, a 30-min memory run)
-    python bench/run.py --quick           # < 1 min (49 s on the slow EPYC host): short runs, no loop stage, no sweep
+    python bench/run.py --quick           # < 1 min (29 s on the Xeon host, 49 s on the slow EPYC one): no loop stage
 
 Stages, in this order (each one alone on the machine; results.json is rewritten after each, so an interrupted
 run keeps what it measured):

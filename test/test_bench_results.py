@@ -1,0 +1,70 @@
+"""bench/run.py's results file: the keys issue 5 asks for, null for what a run skipped, and --reuse.
+
+Behaviour only: the numbers are whatever the machine gives (timing is the benchmarks' job, never asserted here).
+Only the ROS-free core stage runs, on an empty modal cache, where --quick leaves the reduced method out (its
+eigen-solve takes ~35 s) and says so with nulls.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+RUN = REPO / "bench" / "run.py"
+ISSUE_KEYS = ("step_us", "lapack_bound_us", "batch_rtf", "live_rtf", "live_p99_late_ms", "cmd_latency_p99_ms",
+              "rss_growth_mb")
+CORE_KEYS = ("step_us", "lapack_bound_us", "step_ratio", "batch_rtf", "batch_rtf_converged")
+REDUCED_KEYS = ("reduced_step_us", "reduced_step_ratio", "batch_rtf_reduced")
+NOT_CORE = ["loop", "throughput", "live", "live_recording", "sweep", "sweep_parallel", "sweep_reuse", "memory"]
+LATER_KEYS = ("live_rtf", "live_p99_late_ms", "cmd_latency_p99_ms", "rss_growth_mb", "loop_tick_us_executor",
+              "sweep_peak_rss_mb")
+
+
+def _run(tmp_path: Path, *args: str) -> tuple[dict, str]:
+    env = dict(os.environ, CATENARY_MODAL_CACHE=str(tmp_path / "empty-modal-cache"))
+    done = subprocess.run([sys.executable, str(RUN), "--quick", *args], cwd=REPO, env=env, capture_output=True,
+                          text=True, timeout=240)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    return done.stdout, done.stderr
+
+
+@pytest.fixture(scope="module")
+def core_only(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("bench")
+    out = tmp / "core.json"
+    stdout, _ = _run(tmp, "--skip", *NOT_CORE, "--json", str(out))
+    return tmp, out, json.loads(out.read_text()), stdout
+
+
+def test_core_stage_gives_the_issue_keys_and_nulls_for_the_skipped_stages(core_only):
+    _, _, results, stdout = core_only
+    assert results["mode"] == "quick"
+    assert not results.get("errors"), results.get("errors")
+    for key in ISSUE_KEYS:
+        assert key in results, key
+    for key in CORE_KEYS:
+        value = results[key]
+        assert isinstance(value, float) and math.isfinite(value) and value > 0.0, (key, value)
+    for key in LATER_KEYS + REDUCED_KEYS:  # skipped stages; the reduced method without its cached basis
+        assert results[key] is None, (key, results[key])
+    assert set(results["stages"]) == {"core"}
+    assert results["machine"]["cpus"] >= 1 and results["machine"]["cpu_model"]
+    assert "step / bound" in stdout and "took" in stdout.splitlines()[-1]
+
+
+def test_reuse_copies_the_skipped_stages_from_an_earlier_file(core_only):
+    tmp, first, results, _ = core_only
+    second = tmp / "reused.json"
+    _run(tmp, "--skip", "core", *NOT_CORE, "--reuse", str(first), "--json", str(second))
+    again = json.loads(second.read_text())
+    assert "core" in again["reused"]
+    for key in CORE_KEYS:
+        assert again[key] == results[key], key
+    for key in LATER_KEYS:
+        assert again[key] is None, key
