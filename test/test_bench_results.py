@@ -26,19 +26,20 @@ LATER_KEYS = ("live_rtf", "live_p99_late_ms", "cmd_latency_p99_ms", "rss_growth_
               "sweep_peak_rss_mb")
 
 
-def _run(tmp_path: Path, *args: str) -> tuple[dict, str]:
+def _run(tmp_path: Path, *args: str) -> str:
+    """run.py --quick with these arguments; its stdout (the table)."""
     env = dict(os.environ, CATENARY_MODAL_CACHE=str(tmp_path / "empty-modal-cache"))
     done = subprocess.run([sys.executable, str(RUN), "--quick", *args], cwd=REPO, env=env, capture_output=True,
                           text=True, timeout=240)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
-    return done.stdout, done.stderr
+    return done.stdout
 
 
 @pytest.fixture(scope="module")
 def core_only(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("bench")
     out = tmp / "core.json"
-    stdout, _ = _run(tmp, "--skip", *NOT_CORE, "--json", str(out))
+    stdout = _run(tmp, "--skip", *NOT_CORE, "--json", str(out))
     return tmp, out, json.loads(out.read_text()), stdout
 
 
