@@ -71,17 +71,18 @@ def _check_speeds(cfg, speeds) -> None:
     and speeds above 70 % of the wave speed, once each."""
     file = cfg.source_path or cfg.name
     config_speed = cfg.simulation.speed_kmh
-    config_speed_warning = cfg.speed_problems(config_speed)[1]
+    config_speed_warnings = cfg.speed_problems(config_speed)[1]
     for w in cfg.warnings:
-        if w == config_speed_warning and (speeds is not None and config_speed not in speeds):
+        if w in config_speed_warnings and (speeds is not None and config_speed not in speeds):
             continue  # about a speed that is not run
         _warn(f"{file}: {w}")
     for v in speeds or ():
-        error, warning = cfg.speed_problems(v)
+        error, warnings = cfg.speed_problems(v)
         if error:
             raise CliError(f"--speed: {error} ({file})")
-        if warning and not (v == config_speed and warning == config_speed_warning):
-            _warn(f"{file}: --speed {v:g}: {warning}")
+        for warning in warnings:
+            if not (v == config_speed and warning in config_speed_warnings):
+                _warn(f"{file}: --speed {v:g}: {warning}")
 
 
 class _ModelErrors:

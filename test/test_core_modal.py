@@ -184,3 +184,31 @@ def test_default_is_direct():
     cfg = parse_model_config(line(), "ok.yaml")
     assert cfg.numerics.method == "direct"
     assert type(Simulation(cfg)) is Simulation
+
+
+def test_a_cutoff_that_misses_the_waves_ahead_of_the_pantograph_warns():
+    # Doppler: a wave of frequency f running ahead at phase speed c(f) is met at f (1 - v / c(f)). Without bending
+    # stiffness c is sqrt(T/m) at every frequency, so that is the closed form; with it c grows with f.
+    string = WireConfig(mass_per_length_kg_m=1.33, tension_n=20000.0, bending_stiffness_n_m2=0.0)
+    beam = WireConfig(mass_per_length_kg_m=1.33, tension_n=20000.0, bending_stiffness_n_m2=322.2)
+    assert string.phase_speed_mps(150.0) == pytest.approx(string.wave_speed_mps, rel=1e-12)
+    assert beam.wave_speed_mps < beam.phase_speed_mps(30.0) < beam.phase_speed_mps(150.0)
+    d = line(numerics={"method": "modal", "modal_cutoff_hz": 100.0})
+    d["contact_wire"]["bending_stiffness_n_m2"] = 0.0
+    no_ei = parse_model_config(d, "string.yaml")
+    assert no_ei.modal_frame_cutoff_hz(300.0) == pytest.approx(100.0 * (1.0 - 300.0 / 3.6 / string.wave_speed_mps))
+
+    def modal_warnings(cfg, speed):
+        return [w for w in cfg.validate_speed(speed) if w.startswith("numerics.modal_cutoff_hz")]
+
+    seed = parse_model_config(copy.deepcopy(SEED), "seed.yaml")
+    at_100 = seed.with_numerics(method="modal", modal_cutoff_hz=100.0)
+    # held up to 61, 51, 41, 31 Hz at 200-350 km/h; the seed line's passes agreed from 50 Hz (README)
+    assert [bool(modal_warnings(at_100, v)) for v in (200.0, 250.0, 300.0, 350.0)] == [False, False, True, True]
+    assert "100 Hz" in modal_warnings(at_100, 300.0)[0] and "41 Hz" in modal_warnings(at_100, 300.0)[0]
+    assert not any(modal_warnings(seed.with_numerics(method="modal"), v) for v in (200.0, 300.0, 350.0))
+    assert not modal_warnings(seed.with_numerics(modal_cutoff_hz=30.0), 350.0)  # the direct method has no cutoff
+    # the config's own speed is checked when the file is read
+    d = copy.deepcopy(SEED)
+    d["numerics"] = {"method": "modal", "modal_cutoff_hz": 60.0}
+    assert any(w.startswith("numerics.modal_cutoff_hz: 60 Hz") for w in parse_model_config(d, "m.yaml").warnings)

@@ -230,6 +230,8 @@ def test_runtime_parameters_take_effect_and_bad_values_are_refused(start_install
         assert not res.successful, bad
         assert res.reason, bad
     assert probe.get_parameters('/sim', 'speed_kmh', 'run_mode') == [250.0, 'continuous']
+    (ok,) = probe.set_parameters('/sim', speed_kmh=350.0)   # allowed, with the core's warning in the log
+    assert ok.successful, ok.reason
 
     (ok,) = probe.set_parameters('/sim', max_actuator_force_n=20.0)
     assert ok.successful, ok.reason
@@ -261,6 +263,7 @@ def test_runtime_parameters_take_effect_and_bad_values_are_refused(start_install
     code, out, err = sim.stop()
     assert code == 0
     assert 'parameter change refused' in out + err
+    assert 'speed_kmh 350.0: speed 350 km/h is 79 % of the contact wire' in out + err
 
 
 def test_pause_step_resume_and_reset_services(start_installed, probe, wait_until):

@@ -14,9 +14,15 @@ from typing import Any, Mapping, Sequence
 
 import yaml
 
+from .beam import tensioned_beam_wave_speed
+
 KMH = 1.0 / 3.6  # m/s per km/h
 #: EN 50119 rule: operating speed at most 70 % of the contact wire's wave speed.
 WAVE_SPEED_WARNING_RATIO = 0.7
+#: The modal method agreed with the direct one on the seed line (sigma within 2 %, actual minimum within 5 %,
+#: README "Reduced (modal) method") where its modes held the contact wire's waves ahead of the pantograph up to
+#: this frequency in the pantograph's frame (ModelConfig.modal_frame_cutoff_hz); below it a run gets a warning.
+MODAL_FRAME_CUTOFF_HZ = 50.0
 
 
 class ConfigError(ValueError):
@@ -35,6 +41,11 @@ class WireConfig:
     @property
     def wave_speed_mps(self) -> float:
         return math.sqrt(self.tension_n / self.mass_per_length_kg_m)
+
+    def phase_speed_mps(self, frequency_hz: float) -> float:
+        """Phase speed of the wire's bending waves at a frequency (the seed's eq. 2: above sqrt(T/m) with EI)."""
+        return float(tensioned_beam_wave_speed(self.tension_n, self.bending_stiffness_n_m2,
+                                               self.mass_per_length_kg_m, 2.0 * math.pi * frequency_hz))
 
 
 @dataclass(frozen=True)
@@ -184,26 +195,44 @@ class ModelConfig:
     def wave_speed_mps(self) -> float:
         return self.contact_wire.wave_speed_mps
 
-    def speed_problems(self, speed_kmh: float) -> tuple[str | None, str | None]:
-        """(error, warning) for a train speed; either may be None."""
+    def modal_frame_cutoff_hz(self, speed_kmh: float) -> float:
+        """The highest frequency, in the frame of a pantograph at ``speed_kmh``, of the contact wire's waves ahead
+        of it that modes up to ``numerics.modal_cutoff_hz`` hold. A wave of frequency f running ahead at its phase
+        speed c(f) is met by the pantograph at f (1 - v / c(f)) (Doppler), so the pantograph's dynamics at F in its
+        frame drive the wire ahead at F / (1 - v / c): at 300 km/h (v / c = 0.6-0.7) three times as high. That is
+        why the modal method needs a higher cutoff the faster the train."""
+        f = self.numerics.modal_cutoff_hz
+        return f * (1.0 - speed_kmh * KMH / self.contact_wire.phase_speed_mps(f))
+
+    def speed_problems(self, speed_kmh: float) -> tuple[str | None, list[str]]:
+        """(error or None, warnings) for a train speed."""
         if not (isinstance(speed_kmh, (int, float)) and math.isfinite(speed_kmh)) or speed_kmh <= 0:
-            return f"speed must be a finite number > 0 km/h, got {speed_kmh!r}", None
+            return f"speed must be a finite number > 0 km/h, got {speed_kmh!r}", []
         ratio = speed_kmh * KMH / self.wave_speed_mps
         c_kmh = self.wave_speed_mps / KMH
         if ratio >= 1.0:
             return (f"speed {speed_kmh:g} km/h is at or above the contact wire's wave speed "
-                    f"{c_kmh:.1f} km/h (sqrt(T/m)): the model has no steady solution there"), None
+                    f"{c_kmh:.1f} km/h (sqrt(T/m)): the model has no steady solution there"), []
+        warnings = []
         if ratio > WAVE_SPEED_WARNING_RATIO:
-            return None, (f"speed {speed_kmh:g} km/h is {100 * ratio:.0f} % of the contact wire's wave "
-                          f"speed {c_kmh:.1f} km/h, above the 70 % of EN 50119")
-        return None, None
+            warnings.append(f"speed {speed_kmh:g} km/h is {100 * ratio:.0f} % of the contact wire's wave "
+                            f"speed {c_kmh:.1f} km/h, above the 70 % of EN 50119")
+        if self.numerics.method == "modal":
+            held = self.modal_frame_cutoff_hz(speed_kmh)
+            if held < MODAL_FRAME_CUTOFF_HZ:
+                warnings.append(
+                    f"numerics.modal_cutoff_hz: {self.numerics.modal_cutoff_hz:g} Hz holds the contact wire's "
+                    f"waves ahead of the pantograph only up to {held:.0f} Hz in its frame at {speed_kmh:g} km/h "
+                    f"(f (1 - v / c(f))); the modal method agreed with the direct one from "
+                    f"{MODAL_FRAME_CUTOFF_HZ:g} Hz there (README \"Reduced (modal) method\")")
+        return None, warnings
 
     def validate_speed(self, speed_kmh: float) -> list[str]:
         """Raise ValueError for an impossible speed; return warnings."""
-        error, warning = self.speed_problems(speed_kmh)
+        error, warnings = self.speed_problems(speed_kmh)
         if error:
             raise ValueError(error)
-        return [warning] if warning else []
+        return warnings
 
     def with_overrides(self, **simulation_fields: Any) -> "ModelConfig":
         """A copy with some ``simulation`` fields replaced (speed_kmh, time_step_s, ...)."""
@@ -521,10 +550,10 @@ def parse_model_config(data: Any, file: str = "<config>", text: str = "") -> Mod
         pantographs=pantographs, simulation=simulation, analysis=analysis, numerics=numerics,
         source_path=Path(file) if file and not file.startswith("<") else None, source_text=text,
     )
-    error, warning = cfg.speed_problems(simulation.speed_kmh)
+    error, warnings = cfg.speed_problems(simulation.speed_kmh)
     if error:
         raise ConfigError(f"{file}: simulation.speed_kmh: {error}")
-    return dataclasses.replace(cfg, warnings=(warning,) if warning else ())
+    return dataclasses.replace(cfg, warnings=tuple(warnings))
 
 
 def read_yaml(path: str | Path) -> tuple[Any, str]:

@@ -141,7 +141,7 @@ class SimNode(Node):
                 **self._realtime.describe()) if self._realtime.changed else '')
             + (f', recording to {self._recording.recorder.path}' if self._recording and self._recording.active
                else ', not recording'))
-        for warning in cfg.warnings:
+        for warning in cfg.validate_speed(self.sim.speed_kmh):  # (the speed run, which a parameter may set)
             self.get_logger().warning(f'{cfg.name}: {warning}')
 
     # ==========================================================================================================
@@ -651,10 +651,12 @@ class SimNode(Node):
                 continue
             if name == 'speed_kmh':
                 try:
-                    self.sim.set_speed(float(value))
+                    warnings = self.sim.set_speed(float(value))
                 except ValueError as exc:   # validated above; the core has the last word
                     self.get_logger().error(f'speed_kmh {value}: {exc}')
                     continue
+                for warning in warnings:
+                    self.get_logger().warning(f'speed_kmh {value}: {warning}')
             elif name == 'real_time_factor':
                 self._pacer.set_rtf(value, now)
             elif name in ('publish_rate_hz', 'profile_rate_hz'):
