@@ -68,7 +68,8 @@ def _load_model(path: str | None, default: str):
 
 def _check_speeds(cfg, speeds) -> None:
     """Refuse impossible speeds (exit 2); warn about the config's own warnings
-    and speeds above 70 % of the wave speed, once each."""
+    and each speed's (above 70 % of the wave speed, a modal cutoff too low for
+    it), once each."""
     file = cfg.source_path or cfg.name
     config_speed = cfg.simulation.speed_kmh
     config_speed_warnings = cfg.speed_problems(config_speed)[1]
