@@ -199,7 +199,7 @@ class ModelConfig:
         """The highest frequency, in the frame of a pantograph at ``speed_kmh``, of the contact wire's waves ahead
         of it that modes up to ``numerics.modal_cutoff_hz`` hold. A wave of frequency f running ahead at its phase
         speed c(f) is met by the pantograph at f (1 - v / c(f)) (Doppler), so the pantograph's dynamics at F in its
-        frame drive the wire ahead at F / (1 - v / c): at 300 km/h (v / c = 0.6-0.7) three times as high. That is
+        frame drive the wire ahead at F / (1 - v / c): 2.3-2.8 times as high at 300 km/h for F of 20-50 Hz. That is
         why the modal method needs a higher cutoff the faster the train."""
         f = self.numerics.modal_cutoff_hz
         return f * (1.0 - speed_kmh * KMH / self.contact_wire.phase_speed_mps(f))

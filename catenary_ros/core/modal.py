@@ -16,7 +16,7 @@ wire's own about 2 kN/m), so this static part of the truncated modes at the
 contact point is not small (~25 % of the contact compliance at 60 Hz) and
 cannot be left out. It is not enough by itself, though: the waves running
 ahead of a fast pantograph are met at f (1 - v / c(f)), so its dynamics at F
-in its frame drive the wire ahead at F / (1 - v / c), three times as high at
+in its frame drive the wire ahead at F / (1 - v / c), 2.3-2.8 times as high at
 300 km/h, and those modes resonate rather than respond quasi-statically. The
 cutoff has to hold them (ModelConfig.modal_frame_cutoff_hz warns when it does
 not; README "Reduced (modal) method" has the convergence table).
