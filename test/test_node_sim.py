@@ -389,6 +389,15 @@ def test_single_run_logs_statistics_and_exits_0_at_end(start_installed, tmp_path
     assert counts['/contact/force'] == pytest.approx(302, abs=2)
 
 
+def test_start_warns_about_the_speed_it_runs_at_not_the_models(start_installed, tmp_path):
+    # the model's own 300 km/h has no warning; the speed_kmh parameter's 350 km/h is 79 % of the wave speed
+    cfg = short_line_config(tmp_path, n_spans=2)
+    sim = _sim(start_installed, config_file=str(cfg), speed_kmh=350.0, real_time_factor=0.0, exit_at_end=True)
+    code, out, err = sim.wait(60)
+    assert code == 0, err[-3000:]
+    assert 'speed 350 km/h is 79 % of the contact wire' in out + err
+
+
 def test_several_pantographs_get_a_namespace_each(start_installed, probe, wait_until, tmp_path):
     cfg = short_line_config(tmp_path, n_spans=6, name='two_pantographs',
                             train={'pantographs': [{'name': 'leading', 'offset_m': 0.0},
