@@ -22,7 +22,7 @@ WAVE_SPEED_WARNING_RATIO = 0.7
 #: The modal method agreed with the direct one on the seed line (sigma within 2 %, actual minimum within 5 %,
 #: README "Reduced (modal) method") where its modes held the contact wire's waves ahead of the pantograph up to
 #: this frequency in the pantograph's frame (ModelConfig.modal_frame_cutoff_hz); below it a run gets a warning.
-MODAL_FRAME_CUTOFF_HZ = 50.0
+MIN_MODAL_FRAME_CUTOFF_HZ = 50.0
 
 
 class ConfigError(ValueError):
@@ -219,12 +219,12 @@ class ModelConfig:
                             f"speed {c_kmh:.1f} km/h, above the 70 % of EN 50119")
         if self.numerics.method == "modal":
             held = self.modal_frame_cutoff_hz(speed_kmh)
-            if held < MODAL_FRAME_CUTOFF_HZ:
+            if held < MIN_MODAL_FRAME_CUTOFF_HZ:
                 warnings.append(
                     f"numerics.modal_cutoff_hz: {self.numerics.modal_cutoff_hz:g} Hz holds the contact wire's "
                     f"waves ahead of the pantograph only up to {held:.0f} Hz in its frame at {speed_kmh:g} km/h "
                     f"(f (1 - v / c(f))); the modal method agreed with the direct one from "
-                    f"{MODAL_FRAME_CUTOFF_HZ:g} Hz there (README \"Reduced (modal) method\")")
+                    f"{MIN_MODAL_FRAME_CUTOFF_HZ:g} Hz there (README \"Reduced (modal) method\")")
         return None, warnings
 
     def validate_speed(self, speed_kmh: float) -> list[str]:

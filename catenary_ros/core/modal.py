@@ -15,11 +15,9 @@ static response of the truncated modes to the current constraint forces f
 wire's own about 2 kN/m), so this static part of the truncated modes at the
 contact point is not small (~25 % of the contact compliance at 60 Hz) and
 cannot be left out. It is not enough by itself, though: the waves running
-ahead of a fast pantograph are met at f (1 - v / c(f)), so its dynamics at F
-in its frame drive the wire ahead at F / (1 - v / c), 2.3-2.8 times as high at
-300 km/h, and those modes resonate rather than respond quasi-statically. The
-cutoff has to hold them (ModelConfig.modal_frame_cutoff_hz warns when it does
-not; README "Reduced (modal) method" has the convergence table).
+ahead of a fast pantograph are met Doppler-shifted, and the modes that carry
+them resonate rather than respond quasi-statically, so the cutoff has to hold
+them (ModelConfig.modal_frame_cutoff_hz, which warns when it does not).
 
 Each mode is stepped with the same average-acceleration Newmark scheme as the
 direct method, in the same three-level form (Rayleigh damping is modal):
