@@ -35,10 +35,10 @@ PARTS = (("_set_actuator", 0), ("_advance_fast", 0), ("_three_level_predictor", 
 class PartTimers:
     """perf_counter accumulators around the fast path's parts of one Simulation, switched on and off."""
 
-    def __init__(self, sim):
+    def __init__(self, sim, parts=PARTS):
         self.totals: Counter = Counter()
         self._originals = []
-        for label, _ in PARTS:
+        for label, _ in parts:
             owner, name = (sim._solver, "solve") if label == "solver.solve" else (sim, label)
             self._originals.append((owner, name, owner.__dict__.get(name), self._timed(getattr(owner, name), label)))
 

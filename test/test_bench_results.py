@@ -69,3 +69,26 @@ def test_reuse_copies_the_skipped_stages_from_an_earlier_file(core_only):
         assert again[key] == results[key], key
     for key in LATER_KEYS:
         assert again[key] is None, key
+
+
+def test_reduced_floor_bench_runs_both_methods_and_profiles_the_modal_step(tmp_path):
+    """bench/bench_reduced_floor.py at one small cutoff, one round: a direct and a modal row of full passes of the
+    same line, the modal one on fewer modes than the mesh has unknowns and holding less than its cutoff in the
+    pantograph's frame, and its step profiled through the one-pantograph path."""
+    out = tmp_path / "floor.json"
+    env = dict(os.environ, CATENARY_MODAL_CACHE=str(tmp_path / "modal-cache"))
+    done = subprocess.run([sys.executable, str(REPO / "bench" / "bench_reduced_floor.py"), "--cutoffs", "21",
+                           "--rounds", "1", "--json", str(out)], cwd=REPO, env=env, capture_output=True, text=True,
+                          timeout=240)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    result = json.loads(out.read_text())
+    direct, modal = result["rows"]
+    assert (direct["method"], modal["method"]) == ("direct", "modal 21 Hz")
+    assert direct["steps"] == modal["steps"] > 0
+    assert 0 < modal["unknowns_or_modes"] < direct["unknowns_or_modes"]
+    assert 0.0 < modal["frame_cutoff_hz"] < modal["cutoff_hz"] == 21.0
+    assert direct["sigma_vs_direct_pct"] == 0.0 and math.isfinite(modal["sigma_vs_direct_pct"])
+    parts = modal["steady_parts"]["parts_us"]
+    assert parts["_solve_single"] > 0.0 and parts["_solve_general"] == 0.0
+    assert direct["steady_parts"] is None
+    assert "where a modal step's time goes" in done.stdout
