@@ -140,8 +140,7 @@ def reduced_basis(quick: bool) -> dict | None:
     """Make sure the modal basis is cached (its eigen-solve timed if it was not); None: not cached and quick."""
     cfg = _modal_cfg()
     model = modal.CatenaryModel(cfg)
-    directory = modal.modal_cache_dir()
-    path = None if directory is None else directory / f"modal-{modal.cache_key(model, cfg.numerics.modal_cutoff_hz)}.npz"
+    path = modal.basis_cache_path(model, cfg.numerics.modal_cutoff_hz)
     cached = path is not None and path.is_file()
     if not cached and quick:
         return None

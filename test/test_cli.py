@@ -197,6 +197,30 @@ def test_jobs_give_the_same_rows_in_the_order_of_the_speeds(small_config):
     assert len({r['fm_n'] for r in two}) == len(speeds)
 
 
+def test_a_modal_basis_being_computed_is_announced_once_also_by_the_workers(small_config, tmp_path, monkeypatch):
+    """The eigen-solve of a modal basis (~35 s at the seed line's default mesh) is not silent: the CLI says it is
+    computing it, on stderr, from this process and from --jobs workers; a run that reads it from the cache does not."""
+    monkeypatch.setenv('CATENARY_MODAL_CACHE', str(tmp_path / 'cache'))
+    d = yaml.safe_load(small_config.read_text())
+    d['numerics'] = {'method': 'modal', 'modal_cutoff_hz': 60.0}
+    modal = write_config(tmp_path / 'modal.yaml', d)
+
+    def computing(result) -> list[str]:
+        assert result.returncode == 0, result.stderr
+        assert rows_of(result)
+        return [line for line in result.stderr.splitlines() if line.startswith('computing the modal basis')]
+
+    first = catenary('run', '--config', modal, '--speed', 250, '--json')
+    lines = computing(first)
+    assert len(lines) == 1 and 'up to 60 Hz' in lines[0] and str(tmp_path / 'cache') in lines[0], first.stderr
+    assert 'modes up to 60 Hz in' in first.stderr
+    assert computing(catenary('run', '--config', modal, '--speed', 250, '--json')) == []
+    sweep = catenary('run', '--config', modal, '--speed', 250, '--json', '--jobs', 2,
+                     '--set', 'numerics.modal_cutoff_hz=50,70')
+    assert sorted(line.split(' of ')[0] for line in computing(sweep)) == [
+        'computing the modal basis up to 50 Hz', 'computing the modal basis up to 70 Hz']
+
+
 def test_validate_with_jobs_gives_the_same_rows(small_config, tmp_path):
     ranges = ranges_file(tmp_path / 'ok.yaml', 150.0, (1, 1000))
     one = rows_of(catenary('validate', '--config', small_config, '--ranges', ranges, '--json'))

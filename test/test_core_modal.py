@@ -8,6 +8,7 @@ default settings is in README.md ("Reduced (modal) method") with its command.
 from __future__ import annotations
 
 import copy
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,7 @@ import yaml
 from catenary_ros.core.banded import BandedSPD
 from catenary_ros.core.catenary import CatenaryModel, single_wire_matrices
 from catenary_ros.core.config import ConfigError, WireConfig, parse_model_config
-from catenary_ros.core.modal import ModalSimulation, modal_basis, modes_up_to
+from catenary_ros.core.modal import ModalSimulation, basis_cache_path, modal_basis, modes_up_to
 from catenary_ros.core.simulation import Simulation
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
@@ -153,6 +154,26 @@ def test_modal_simulation_interface_reset_and_cache(tmp_path, monkeypatch):
     np.testing.assert_array_equal(run(sim, 400)["force"], first)
     with pytest.raises(ValueError, match="continuous"):
         Simulation(cfg, continuous=True)
+
+
+def test_computing_a_basis_is_logged_and_reading_it_back_is_not(short_model, tmp_path, monkeypatch, caplog):
+    monkeypatch.setenv("CATENARY_MODAL_CACHE", str(tmp_path))
+    _, model = short_model
+    with caplog.at_level(logging.INFO, logger="catenary_ros.core"):
+        basis = modal_basis(model, 45.0)
+    messages = [r.getMessage() for r in caplog.records]
+    assert len(messages) == 2, messages
+    assert messages[0].startswith(f"computing the modal basis up to 45 Hz of {model.n_free} unknowns")
+    assert str(basis_cache_path(model, 45.0)) in messages[0] and basis_cache_path(model, 45.0).is_file()
+    assert messages[1].startswith(f"modal basis: {basis.n_modes} modes up to 45 Hz in ")
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger="catenary_ros.core"):
+        modal_basis(model, 45.0)
+    assert caplog.records == []
+    monkeypatch.setenv("CATENARY_MODAL_CACHE", "off")
+    with caplog.at_level(logging.INFO, logger="catenary_ros.core"):
+        modal_basis(model, 45.0)
+    assert "the cache is off" in caplog.records[0].getMessage()
 
 
 def test_modal_passes_reuse_the_simulation_and_give_the_same_rows():

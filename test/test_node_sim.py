@@ -398,6 +398,19 @@ def test_start_warns_about_the_speed_it_runs_at_not_the_models(start_installed, 
     assert 'speed 350 km/h is 79 % of the contact wire' in out + err
 
 
+def test_a_modal_basis_being_computed_at_start_is_in_the_nodes_log(start_installed, tmp_path):
+    # the core says so on Python logging (it is ROS-free); the node forwards it to its rclpy logger
+    cfg = short_line_config(tmp_path, n_spans=2, numerics={'method': 'modal', 'modal_cutoff_hz': 60.0})
+    sim = start_installed('sim', *ros_args(config_file=str(cfg), real_time_factor=0.0, exit_at_end=True,
+                                           record=False),
+                          env={'CATENARY_MODAL_CACHE': str(tmp_path / 'cache')})
+    code, out, err = sim.wait(60)
+    assert code == 0, err[-3000:]
+    lines = [line for line in (out + err).splitlines() if 'computing the modal basis up to 60 Hz' in line]
+    assert len(lines) == 1 and '[INFO]' in lines[0] and '[sim]' in lines[0], out + err
+    assert 'modes up to 60 Hz in' in out + err
+
+
 def test_several_pantographs_get_a_namespace_each(start_installed, probe, wait_until, tmp_path):
     cfg = short_line_config(tmp_path, n_spans=6, name='two_pantographs',
                             train={'pantographs': [{'name': 'leading', 'offset_m': 0.0},

@@ -63,8 +63,10 @@ not kept; they are local and sub-millimetre).
 from __future__ import annotations
 
 import hashlib
+import logging
 import math
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -87,6 +89,9 @@ SLACK_SET_CACHE_SIZE = 4096
 _EMPTY = np.zeros(0)
 #: columns of K^-1 solved together when the residual blocks are built
 RESIDUAL_CHUNK = 512
+#: says when a basis is computed: the eigen-solve takes ~35 s at 5,200 unknowns, minutes on bigger lines, and a
+#: first modal run would otherwise be silent that long (the CLI prints it, the sim node logs it)
+log = logging.getLogger(__name__)
 
 
 def modal_cache_dir() -> Path | None:
@@ -227,20 +232,29 @@ def compute_basis(model: CatenaryModel, cutoff_hz: float) -> ModalBasis:
     return basis
 
 
+def basis_cache_path(model: CatenaryModel, cutoff_hz: float) -> Path | None:
+    """Where the basis of ``model`` up to ``cutoff_hz`` is cached (None: caching is off)."""
+    directory = modal_cache_dir()
+    return None if directory is None else directory / f"modal-{cache_key(model, cutoff_hz)}.npz"
+
+
 def modal_basis(model: CatenaryModel, cutoff_hz: float, cache: bool = True) -> ModalBasis:
     """The basis of ``model`` up to ``cutoff_hz``: from the on-disk cache when
     it has it (keyed by the matrices, so any change of the line, the mesh or
-    the cutoff is a new entry), else computed and stored."""
-    directory = modal_cache_dir() if cache else None
-    path = None
-    if directory is not None:
-        path = directory / f"modal-{cache_key(model, cutoff_hz)}.npz"
+    the cutoff is a new entry), else computed (logged on ``log``) and stored."""
+    path = basis_cache_path(model, cutoff_hz) if cache else None
+    if path is not None:
         try:
             with np.load(path) as data:
                 return ModalBasis(cutoff_hz, **{k: data[k] for k in ModalBasis.ARRAYS})
         except (OSError, KeyError, ValueError):
             pass
+    log.info("computing the modal basis up to %g Hz of %d unknowns (a dense eigen-solve, ~35 s at 5,200): %s",
+             cutoff_hz, model.n_free, f"once, then read from {path}" if path is not None else
+             "every run, the cache is off (CATENARY_MODAL_CACHE)")
+    started = time.perf_counter()
     basis = compute_basis(model, cutoff_hz)
+    log.info("modal basis: %d modes up to %g Hz in %.1f s", basis.n_modes, cutoff_hz, time.perf_counter() - started)
     if path is not None:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)

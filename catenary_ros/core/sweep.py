@@ -14,7 +14,8 @@ Why it is built this way:
   parent ends the pool itself instead of every worker printing a traceback.
 - The modal method's bases (one per model of the sweep) are made and cached
   on disk by the workers first, one each, so that the passes read them
-  instead of each running the same eigen-solve.
+  instead of each running the same eigen-solve. The workers print the
+  core's notices (a basis being computed) when this process shows them.
 - Each process runs its passes on one analyses.PassRunner: a pass of the same
   model as the process's previous one reuses its Simulation (same rows, no
   construction). Passes are handed out in order, and a sweep's passes are
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import logging
 import multiprocessing
 import os
 import signal
@@ -69,7 +71,8 @@ def run_passes_iter(passes: Sequence[tuple[ModelConfig, float]], *, jobs: int = 
     else:
         context = multiprocessing.get_context("spawn")
     with _single_threaded_blas():  # the workers' (and the forkserver's) environment
-        pool = context.Pool(n, initializer=_start_worker)
+        notices = logging.getLogger(__package__).isEnabledFor(logging.INFO)
+        pool = context.Pool(n, initializer=_start_worker, initargs=(notices,))
     try:
         bases = _distinct(cfg for cfg, _ in passes if cfg.numerics.method == "modal")
         if bases and modal_cache_dir() is not None:  # (no cache: every pass computes its own, as ever)
@@ -101,9 +104,15 @@ def _distinct(configs) -> list[ModelConfig]:
     return unique
 
 
-def _start_worker() -> None:
+def _start_worker(notices: bool) -> None:
     global _worker_runner
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if notices:
+        core = logging.getLogger(__package__)
+        handler = logging.StreamHandler()   # this worker's stderr: the parent's
+        handler.setFormatter(logging.Formatter("%(message)s"))
+        core.addHandler(handler)
+        core.setLevel(logging.INFO)
     _worker_runner = PassRunner()
 
 
