@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import math
 import re
 import sys
@@ -60,22 +59,6 @@ def _warn(text: str) -> None:
     if text not in _WARNED:
         _WARNED.add(text)
         print(f"warning: {text}", file=sys.stderr)
-
-
-class _CoreNotices(logging.Handler):
-    """The core's notices (logger catenary_ros.core, e.g. a modal basis being computed) as lines on stderr,
-    written to the sys.stderr of the moment."""
-
-    def emit(self, record: logging.LogRecord) -> None:
-        print(record.getMessage(), file=sys.stderr)
-
-
-def _show_core_notices() -> None:
-    core = logging.getLogger(f"{PACKAGE}.core")
-    if not any(isinstance(h, _CoreNotices) for h in core.handlers):
-        core.addHandler(_CoreNotices(logging.INFO))
-    if not core.isEnabledFor(logging.INFO):
-        core.setLevel(logging.INFO)
 
 
 def _load_model(path: str | None, default: str):
@@ -441,7 +424,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    _show_core_notices()
+    from .core import notices
+    notices.show_on_stderr()   # e.g. a modal basis being computed
     from .core.config import ConfigError
     try:
         return int(args.func(args) or 0)

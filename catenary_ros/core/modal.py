@@ -89,8 +89,7 @@ SLACK_SET_CACHE_SIZE = 4096
 _EMPTY = np.zeros(0)
 #: columns of K^-1 solved together when the residual blocks are built
 RESIDUAL_CHUNK = 512
-#: says when a basis is computed: the eigen-solve takes ~35 s at 5,200 unknowns, minutes on bigger lines, and a
-#: first modal run would otherwise be silent that long (the CLI prints it, the sim node logs it)
+#: says when a basis is computed (a notice, see notices.py): a first modal run would otherwise be silent that long
 log = logging.getLogger(__name__)
 
 

@@ -25,12 +25,12 @@ from __future__ import annotations
 
 import contextlib
 import functools
-import logging
 import multiprocessing
 import os
 import signal
 from typing import Iterator, Sequence
 
+from . import notices
 from .analyses import PassRunner, SpeedRun
 from .catenary import CatenaryModel
 from .config import ModelConfig
@@ -71,8 +71,7 @@ def run_passes_iter(passes: Sequence[tuple[ModelConfig, float]], *, jobs: int = 
     else:
         context = multiprocessing.get_context("spawn")
     with _single_threaded_blas():  # the workers' (and the forkserver's) environment
-        notices = logging.getLogger(__package__).isEnabledFor(logging.INFO)
-        pool = context.Pool(n, initializer=_start_worker, initargs=(notices,))
+        pool = context.Pool(n, initializer=_start_worker, initargs=(notices.shown(),))
     try:
         bases = _distinct(cfg for cfg, _ in passes if cfg.numerics.method == "modal")
         if bases and modal_cache_dir() is not None:  # (no cache: every pass computes its own, as ever)
@@ -104,15 +103,11 @@ def _distinct(configs) -> list[ModelConfig]:
     return unique
 
 
-def _start_worker(notices: bool) -> None:
+def _start_worker(show_notices: bool) -> None:
     global _worker_runner
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if notices:
-        core = logging.getLogger(__package__)
-        handler = logging.StreamHandler()   # this worker's stderr: the parent's
-        handler.setFormatter(logging.Formatter("%(message)s"))
-        core.addHandler(handler)
-        core.setLevel(logging.INFO)
+    if show_notices:
+        notices.show_on_stderr()   # this worker's stderr is the parent's
     _worker_runner = PassRunner()
 
 

@@ -1,14 +1,9 @@
-"""The core's notices in a node's ROS log.
-
-The physics core is ROS-free, so it says what a user should know while it works (a modal basis being computed:
-~35 s at the seed line's default mesh, minutes on bigger lines) on Python's `logging`, logger
-``catenary_ros.core``. A node forwards those records to its rclpy logger, so they appear where its other lines
-do (the console, /rosout, the ROS log files)."""
+"""The core's notices (core/notices.py: e.g. a modal basis being computed) in a node's ROS log: a logging handler
+that writes through the node's rclpy logger, so they appear where its other lines do (the console, /rosout, the
+ROS log files)."""
 from __future__ import annotations
 
 import logging
-
-CORE_LOGGER = "catenary_ros.core"
 
 
 class RosLogHandler(logging.Handler):
@@ -26,17 +21,3 @@ class RosLogHandler(logging.Handler):
             self.ros_logger.warning(text)
         else:
             self.ros_logger.info(text)
-
-
-def forward_core_log(ros_logger) -> RosLogHandler:
-    """Start forwarding the core's INFO and higher records to ``ros_logger``; stop_forwarding() ends it."""
-    handler = RosLogHandler(ros_logger)
-    core = logging.getLogger(CORE_LOGGER)
-    core.addHandler(handler)
-    if not core.isEnabledFor(logging.INFO):
-        core.setLevel(logging.INFO)
-    return handler
-
-
-def stop_forwarding(handler: RosLogHandler) -> None:
-    logging.getLogger(CORE_LOGGER).removeHandler(handler)

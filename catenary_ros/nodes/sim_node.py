@@ -28,9 +28,10 @@ from geometry_msgs.msg import WrenchStamped
 from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
+from catenary_ros.core import notices
 from catenary_ros.nodes import diagnostics as diag
 from catenary_ros.nodes import messages as m
-from catenary_ros.nodes.core_log import forward_core_log, stop_forwarding
+from catenary_ros.nodes.core_log import RosLogHandler
 from catenary_ros.nodes.actuator import REJECTED, ActuatorInput
 from catenary_ros.nodes.fast_cdr import ClockCdr, SampleCdr
 from catenary_ros.nodes.heap import limit_heap_fragmentation, peak_rss_mb
@@ -124,11 +125,11 @@ class SimNode(Node):
         self._diag_timer = None
         self._command_group = StepLoopGroup()   # the actuator subscriptions: served by StepLoop, not the executor
 
-        self._core_log = forward_core_log(self.get_logger())   # e.g. a modal basis being computed (core_log.py)
+        self._core_log = notices.show(RosLogHandler(self.get_logger()))   # e.g. a modal basis being computed
         try:
             self._build_run(cfg, startup=True)   # simulation, publishers, pacing, lockstep, recording
         except BaseException:
-            stop_forwarding(self._core_log)
+            notices.hide(self._core_log)
             raise
         self._diag_timer = self.create_timer(1.0 / p['diagnostics_rate_hz'], self._publish_diagnostics,
                                              clock=self._steady)
@@ -771,7 +772,7 @@ class SimNode(Node):
         if self._recording is not None:
             self._close_recording()
         self._write_stats_file()
-        stop_forwarding(self._core_log)
+        notices.hide(self._core_log)
 
     def loop_figures(self) -> dict:
         """What `stats_file` holds (docs/node.md, "Loop timing")."""
