@@ -11,10 +11,13 @@ LOGGER = "catenary_ros.core"
 
 
 class StderrNotices(logging.Handler):
-    """Each notice as a line on the sys.stderr of the moment."""
+    """Each notice as a line on the sys.stderr of the moment, in one write: a sweep's workers share that stderr,
+    and print()'s separate write of the newline let their lines run into each other."""
 
     def emit(self, record: logging.LogRecord) -> None:
-        print(record.getMessage(), file=sys.stderr)
+        stream = sys.stderr
+        stream.write(record.getMessage() + "\n")
+        stream.flush()
 
 
 def show(handler: logging.Handler) -> logging.Handler:
