@@ -1,4 +1,4 @@
-"""Benchmark (issue 3): the example active-pantograph controller in its own process against `sim`.
+"""Benchmark: the example active-pantograph controller in its own process against `sim`.
 
 At 300 km/h on the seed line (defaults), one single pass each:
   passive          sim alone (no actuator force)

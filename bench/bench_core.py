@@ -1,4 +1,4 @@
-"""Core (ROS-free) benchmarks (issue 5): the cost of one coupled time step next
+"""Core (ROS-free) benchmarks: the cost of one coupled time step next
 to its LAPACK lower bound, and the batch real-time factor of a full pass.
 
 1. Step cost, on the seed line at 300 km/h, for element lengths 1, 0.5 and

@@ -1,4 +1,4 @@
-"""Live-loop benchmarks of the `sim` node (issue 5 item 3, issue 4 "recording costs the live loop little").
+"""Live-loop benchmarks of the `sim` node (live pacing, and what recording costs the loop).
 
 Every run starts `sim` as its own process (the colcon-installed executable when $CATENARY_INSTALL_PREFIX is set,
 else `python -m catenary_ros.nodes.sim_node`) on a private local DDS domain, stops it with SIGINT and reads the
@@ -44,7 +44,7 @@ from typing import Optional
 from bench._common import rss_slope_mb_per_h
 from bench.node_runs import command, ros_args, ros_environment  # (sets local DDS here too)
 
-#: The HIL configuration of issue 5: 1 kHz physics, real time, every fast topic every step, recording on.
+#: The hardware-in-the-loop configuration: 1 kHz physics, real time, every fast topic every step, recording on.
 LIVE_PARAMS = dict(run_mode='continuous', time_step_s=0.001, real_time_factor=1.0, publish_rate_hz=1000.0,
                    record=True)
 _STAMP = struct.Struct('<iI')      # header.stamp right after the 4-byte CDR encapsulation header
@@ -455,7 +455,7 @@ def throughput(seconds: float, pairs: int = 2, progress=None) -> dict:
                 progress(f'  throughput {i + 1}/{pairs} recording {mode}: {steps_per_s:.0f} steps/s')
     ratios = [on / off for off, on in zip(runs['off'], runs['on'])]
     ratio = sum(ratios) / len(ratios)
-    # overhead = how much lower the achievable real-time factor is with recording (issue 4: "under 10 %
+    # overhead = how much lower the achievable real-time factor is with recording ("under 10 %
     # slower"); the extra wall time per step is given too (1 / ratio - 1)
     return {'seconds_per_run': seconds, 'steps_per_s_without': runs['off'], 'steps_per_s_with': runs['on'],
             'ratio_per_pair': ratios, 'ratio': ratio, 'recording_overhead_pct': 100.0 * (1.0 - ratio),
@@ -466,7 +466,7 @@ def throughput(seconds: float, pairs: int = 2, progress=None) -> dict:
 
 def recording_cost_live(seconds: float, pairs: int = 2, progress=None) -> dict:
     """The live loop (1 kHz physics, real_time_factor 1, all fast topics) without and with recording,
-    alternated: achieved real-time factor and tick lateness of each (issue 4: recording costs the live
+    alternated: achieved real-time factor and tick lateness of each (recording costs the live
     loop little). No probe and no jitter reference, so the two runs differ only in `record`."""
     runs = {'off': [], 'on': []}
     for i in range(pairs):

@@ -1,4 +1,4 @@
-"""Benchmark (issue 7): how fast a lockstep loop runs with the example controller in its own process.
+"""Benchmark: how fast a lockstep loop runs with the example controller in its own process.
 
 One single pass of the seed line at 300 km/h per control period (physics steps between two waits for the
 controller's answer), sim as fast as possible (real_time_factor 0), fast topics published every step. Reports

@@ -1,4 +1,4 @@
-"""Memory benchmarks (issue 5 item 4).
+"""Memory benchmarks.
 
 - Long run: resident memory (VmRSS from /proc) of `sim` in continuous mode at real-time factor 1 with recording,
   sampled from start-up on: start, after a warm-up, end, and the growth (bench_live.live_run does the run).

@@ -1,4 +1,4 @@
-"""How fast could a compiled modal step be? (issue 5's reduced-method target; docs/performance.md, "Not met: a
+"""How fast could a compiled modal step be? (the reduced method's target; docs/performance.md, "Not met: a
 reduced method at RTF >= 50".)
 
 The modal step's common case (one pantograph in contact, every dropper taut) as one numba kernel: the predictor,

@@ -1,4 +1,4 @@
-"""What a smaller modal basis buys (issue 5's reduced-method target of a batch factor of 50; docs/performance.md,
+"""What a smaller modal basis buys (the reduced method's target of a batch factor of 50; docs/performance.md,
 "Not met: a reduced method at RTF >= 50").
 
 Full passes of the seed line at the converged 1 m / 2 ms and 300 km/h (construction included, the basis from its

@@ -1,4 +1,4 @@
-"""Where one direct step's time goes (issue 5: profile before optimising): CPU per step of each part of
+"""Where one direct step's time goes (profile before optimising): CPU per step of each part of
 ``Simulation.step`` on the fast path, in its steady state, beside one bare ``dpbtrs`` (the bound of
 bench_core.py).
 

@@ -15,14 +15,14 @@ run keeps what it measured):
               achieved factor, tick/step lateness, deadline misses, command-to-effect latency, plus a bare
               1 kHz sleep loop beside it as the machine's own jitter reference (bench_live.py)
   live_recording  the same live loop (no probe) without and with recording, alternated: achieved factor and
-              tick lateness of each (issue 4: recording costs the live loop little)
+              tick lateness of each (recording costs the live loop little)
   sweep       peak RSS of a 64-point speed sweep (`catenary run --speed ...`, bench_memory.py); full only
   sweep_parallel  an 8-speed sweep with `catenary run --jobs 1` and `--jobs 0` (a worker per CPU), alternated:
               wall-time speed-up, same rows (bench_sweep.py); full only
   sweep_reuse the same 8 speeds in one process, a new Simulation per pass against one analyses.PassRunner
               (what a sweep does), alternated: CPU-time speed-up, same rows (bench_sweep.py --reuse); full only
   memory      RSS of sim from start-up to the end of a 30-min continuous run (quick: the live run's)
-Keys of issue 5 at the top level of the JSON (null where a stage was skipped); the stages' own dicts below.
+The headline keys at the top level of the JSON (null where a stage was skipped); the stages' own dicts below.
 See README.md, "Benchmarks".
 """
 from __future__ import annotations
@@ -41,7 +41,7 @@ FULL = dict(loop_s=5.0, loop_pairs=3, live_s=300.0, memory_s=1800.0, throughput_
             sweep_points=64,
             live_recording_s=60.0, live_recording_pairs=2, sweep_parallel_points=8, sweep_parallel_pairs=2,
             sweep_reuse_points=8, sweep_reuse_pairs=2)
-#: within a minute (issue 5), with a margin for a slow host: no loop stage (its comparison needs seconds per run
+#: within a minute, with a margin for a slow host: no loop stage (its comparison needs seconds per run
 #: to mean anything), short runs, the core stage's short plan (bench_core.run(quick=True))
 QUICK = dict(loop_s=0.0, loop_pairs=0, live_s=10.0, memory_s=0.0, throughput_s=2.0, throughput_pairs=1, sweep_points=0,
              live_recording_s=2.0, live_recording_pairs=1, sweep_parallel_points=0, sweep_parallel_pairs=0,
@@ -53,7 +53,7 @@ def _log(text: str) -> None:
 
 
 def summary_keys(r: dict) -> dict:
-    """The top-level keys of issue 5 from the stages' results (None where not measured)."""
+    """The headline keys from the stages' results (None where not measured)."""
     core = r.get('core') or {}
     batch_rtf = core.get('batch_rtf')
     if batch_rtf is None:

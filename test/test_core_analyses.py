@@ -230,7 +230,7 @@ def test_two_pantographs_farther_apart_than_the_line_run_like_one():
 
 
 def test_two_pantographs_200m_apart_on_the_seed_line(seed_cfg):
-    """Issue 6's case: 200 m spacing at 300 km/h. The trailing pantograph rides on the waves the leading one
+    """Two pantographs 200 m apart at 300 km/h. The trailing pantograph rides on the waves the leading one
     leaves: its contact force varies more."""
     cfg = parse_model_config(two_pantographs(seed_dict(), 200.0), 'seed_two.yaml')
     rows = run_speed(cfg, 300.0).rows

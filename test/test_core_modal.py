@@ -123,7 +123,7 @@ def test_modal_with_every_mode_is_the_direct_method():
 
 def test_truncated_modal_statistics_agree_with_the_direct_method():
     """A 5-span seed line, 1 m / 1 ms, 300 km/h, modes up to 150 Hz (the
-    default cutoff): the filtered statistics within the tolerances of issue 5."""
+    default cutoff): the filtered statistics within the reduced method's tolerances."""
     d = line(n_spans=5, element_length_m=1.0, time_step_s=0.001)
     direct = make_simulation(parse_model_config(d, "short.yaml"), speed_kmh=300.0, end="window")
     d["numerics"] = {"method": "modal"}

@@ -17,7 +17,7 @@ import pytest
 
 from conftest import EXECUTABLES, PACKAGE, REPO_ROOT
 
-# package.xml must declare these (common.md / issue 2): the nodes' ROS deps and the Python libraries' rosdep keys.
+# package.xml must declare these: the nodes' ROS deps and the Python libraries' rosdep keys.
 REQUIRED_EXEC_DEPENDS = {
     'rclpy', 'std_msgs', 'geometry_msgs', 'sensor_msgs', 'rosgraph_msgs', 'diagnostic_msgs', 'std_srvs',
     'visualization_msgs', 'python3-numpy', 'python3-scipy', 'python3-yaml',
