@@ -194,6 +194,8 @@ def cmd_run(args) -> int:
     if not args.json:
         print(f"# {cfg.name} ({cfg.source_path}): statistics over {cfg.analysis.window_m[0]:g}-"
               f"{cfg.analysis.window_m[1]:g} m, contact force low-pass {cfg.analysis.filter_cutoff_hz:g} Hz")
+        if not variants[0].values:
+            _print_irregularities(cfg)
         print(_run_header(), flush=True)
     shown, all_rows, row_variants, any_failed = None, [], [], False
     runs = _passes(cfg, [(variant.cfg, v) for variant, v in passes], args.jobs)
@@ -202,6 +204,7 @@ def cmd_run(args) -> int:
         progress.clear()
         if variant is not shown and variant.values and not args.json:
             print(f"# set {variant.label}", flush=True)
+            _print_irregularities(variant.cfg)
         shown = variant
         failed = any(row.get("error") for row in result.rows)
         any_failed |= failed
@@ -215,7 +218,7 @@ def cmd_run(args) -> int:
                 print(json.dumps({k: _json_safe(val) for k, val in row.items()}), flush=True)
             else:
                 print(_run_line(row), flush=True)
-        _print_droppers(result, variant, args.json)
+        _print_line_features(result.speed_kmh, result.droppers, result.roof, variant.values, args.json)
         if plot_dir is not None and not failed:
             _plot_pass(result, variant, plot_dir)
         progress.redraw()
@@ -234,22 +237,55 @@ def _progress(total: int, args, already_done: int = 0):
                     delay_s=float(os.environ.get("CATENARY_PROGRESS_DELAY_S", 3.0)))
 
 
-def _print_droppers(result, variant, as_json: bool) -> None:
+_DEVIATIONS: dict = {}
+
+
+def _deviation(cfg):
+    """line_features.contact_wire_deviation of a variant's model, computed once (None for a regular line)."""
+    if cfg.irregularities is None:
+        return None
+    if id(cfg) not in _DEVIATIONS:
+        from .core.line_features import contact_wire_deviation
+        with _ModelErrors(cfg):
+            _DEVIATIONS[id(cfg)] = (cfg, contact_wire_deviation(cfg))  # (cfg kept: its id stays its own)
+    return _DEVIATIONS[id(cfg)][1]
+
+
+def _print_irregularities(cfg) -> None:
+    """A comment line under the header for a model with irregularities: its parts, the contact wire's RMS and
+    peak deviation over the analysed spans."""
+    if cfg is None or cfg.irregularities is None:
+        return
+    from .core.line_features import describe_irregularities, irregularity_summary
+    summary = irregularity_summary(cfg, cfg.analysis.window_m, _deviation(cfg))
+    print(f"# irregularities: {describe_irregularities(summary)}", flush=True)
+
+
+def _print_line_features(speed_kmh: float, droppers, roof, values: dict, as_json: bool) -> None:
     """A pass's per-dropper force statistics (the model's analysis.dropper_statistics): JSON lines with a
-    "dropper" key, or a commented table under the pass's rows."""
-    if not result.droppers:
-        return
+    "dropper" key, or a commented table under the pass's rows; and (in the table) the roof motion's RMS and
+    peak under each pantograph with a base_motion."""
     if as_json:
-        for row in result.droppers:
-            row = {"speed_kmh": result.speed_kmh, **row, **({"set": variant.values} if variant.values else {})}
-            print(json.dumps(row), flush=True)
+        for row in droppers:
+            print(json.dumps({"speed_kmh": speed_kmh, **row, **({"set": values} if values else {})}), flush=True)
         return
-    print(f"# dropper forces at {result.speed_kmh:g} km/h over the pass ({result.droppers[0]['steps']} steps), "
+    for row in roof:
+        if row["rms_m"] is None:
+            continue
+        print(f"# roof motion under {row['pantograph']} at {speed_kmh:g} km/h ({row['motion']}): z_b "
+              f"{1000 * row['rms_m']:.2f} mm RMS, peak {1000 * row['peak_m']:.2f} mm over the analysed spans",
+              flush=True)
+    if not droppers:
+        return
+    static = all("static_n" in row for row in droppers)
+    print(f"# dropper forces at {speed_kmh:g} km/h over the pass ({droppers[0]['steps']} steps), "
           f"droppers in the analysed spans:", flush=True)
-    print("#  dropper     x[m]    max[N]    min[N]  range[N]  slack[steps]", flush=True)
-    for row in result.droppers:
+    print("#  dropper     x[m]    max[N]    min[N]  range[N]  slack[steps]" + ("  static[N]" if static else ""),
+          flush=True)
+    for row in droppers:
         print(f"#  {row['dropper']:7d}  {row['x_m']:7.2f}  {row['max_n']:8.1f}  {row['min_n']:8.1f}  "
-              f"{row['range_n']:8.1f}  {row['slack_steps']:12d}", flush=True)
+              f"{row['range_n']:8.1f}  {row['slack_steps']:12d}" + (f"  {row['static_n']:9.1f}" if static else ""),
+              flush=True)
 
 
 def _run_study(args) -> int:
@@ -297,6 +333,8 @@ def _run_study(args) -> int:
     if not args.json:
         print(f"# {cfg.name} ({cfg.source_path}): statistics over {cfg.analysis.window_m[0]:g}-"
               f"{cfg.analysis.window_m[1]:g} m, contact force low-pass {cfg.analysis.filter_cutoff_hz:g} Hz")
+        if not variants[0].values:
+            _print_irregularities(cfg)
         print(_run_header(), flush=True)
     progress = _progress(len(passes), args, already_done=len(store.done) if store else 0)
     shown, failed, all_rows, row_variants = None, 0, [], []
@@ -309,6 +347,7 @@ def _run_study(args) -> int:
             progress.clear()
             if p.variant is not shown and p.variant.values and not args.json:
                 print(f"# set {p.variant.label}", flush=True)
+                _print_irregularities(p.cfg)
             shown = p.variant
             if outcome.error is not None:
                 failed += 1
@@ -326,6 +365,7 @@ def _run_study(args) -> int:
                     print(json.dumps({k: _json_safe(v) for k, v in row.items()}), flush=True)
                 else:
                     print(_run_line(row), flush=True)
+            _print_line_features(p.speed_kmh, outcome.droppers, outcome.roof, p.variant.values, args.json)
             all_rows += outcome.rows
             row_variants += [p.variant.label] * len(outcome.rows)
             if plot_dir is not None and outcome.run is not None:
@@ -365,8 +405,14 @@ def _plot_pass(result, variant, plot_dir: Path) -> None:
     from .plots import plot_speed_run
     directory = plot_dir / _plot_subdirectory(variant.label) if variant.values else plot_dir
     directory.mkdir(exist_ok=True)
+    roof = None
+    if result.roof:
+        from .core.line_features import prescribed_roof_motion
+        roof = [(f"{name}: {row['motion']}", x, z) for (name, (x, z)), row in
+                zip(prescribed_roof_motion(variant.cfg, result.histories, result.speed_kmh).items(), result.roof)]
     for path in plot_speed_run(result, directory, cutoff_hz=variant.cfg.analysis.filter_cutoff_hz,
-                               name=f"{variant.cfg.name} {variant.label}".strip()):
+                               name=f"{variant.cfg.name} {variant.label}".strip(),
+                               deviation=_deviation(variant.cfg), roof=roof):
         print(f"wrote {path}", file=sys.stderr)
 
 

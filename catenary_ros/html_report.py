@@ -9,6 +9,10 @@ out): it can be mailed or archived with the study. What it shows, as far as the 
 - the statistics against speed with the ranges drawn in (Figs. 18-19);
 - contact loss and sigma over one design axis (a line per speed) or two (a heat map per speed, Fig. 20);
 - the static stiffness of the contact wire along the analysed spans;
+- with the model's line features (and nothing of them without): its irregularities (parts, the contact wire's
+  deviation drawn under the force, its RMS and peak), the roof motion under each pantograph (z_b drawn under the
+  uplift, its RMS and peak) and the dropper forces per dropper (figure and table, as `catenary run` and
+  `catenary report` give them);
 
 each figure with the command and the model file it came from.
 """
@@ -47,6 +51,8 @@ class HtmlReportError(ValueError):
 class Trace:
     label: str
     pantographs: dict            # name -> {"x", "force" (filtered), "uplift"} arrays
+    deviation: object = None     # line_features.WireDeviation of the pass's model (irregularities)
+    roof: list = field(default_factory=list)   # [(label, position_m, z_b_m)]
 
 
 @dataclass
@@ -61,6 +67,9 @@ class ReportInput:
     traces: list = field(default_factory=list)
     window_m: tuple | None = None
     support_x_m: tuple = ()
+    irregularities: list = field(default_factory=list)  # [(label, line_features.irregularity_summary)]
+    roof: list = field(default_factory=list)            # [(pass label, {"pantograph", "source", "rms_m", ...})]
+    droppers: list = field(default_factory=list)        # [(pass label, droppers.py rows)]
 
 
 # --------------------------------------------------------------------------- inputs
@@ -85,7 +94,7 @@ def _study_input(directory: Path) -> ReportInput:
     import yaml
 
     from .core.config import ConfigError, parse_model_config
-    from .studies.store import ROWS, TRACES, parse_result_row, read_traces
+    from .studies.store import ROWS, TRACES, parse_result_row, read_features, read_traces
     study = json.loads((directory / "study.json").read_text(encoding="utf-8"))
     axes = [(key, values) for key, values in study["axes"]]
     try:
@@ -108,20 +117,65 @@ def _study_input(directory: Path) -> ReportInput:
     if len(chosen) > MAX_TRACE_PASSES:  # the first variant's passes: force and uplift against speed
         first = passes[chosen[0]]["set"]
         chosen = [i for i in chosen if passes[i]["set"] == first][:MAX_TRACE_PASSES]
-    traces = []
+    varied = any(key.startswith("irregularities") for key, _ in axes)
+    traces, irregularities = [], []
     for index in chosen:
         file = directory / TRACES / f"pass-{index:06d}.npz"
         if file.is_file() and not passes[index].get("error"):
-            traces.append(Trace(_pass_label(passes[index]), read_traces(file)))
+            label = _pass_label(passes[index])
+            pantographs = read_traces(file)
+            roof = [(f"{name}: prescribed", data["x"], data["roof"]) for name, data in pantographs.items()
+                    if "roof" in data]
+            pass_cfg = _variant_config(study, passes[index]["set"]) if varied else cfg
+            deviation = _deviation(pass_cfg)
+            traces.append(Trace(label, pantographs, deviation, roof))
+            variant = " ".join(f"{k}={v}" for k, v in passes[index]["set"].items())
+            if varied and deviation is not None and variant not in [v for v, _ in irregularities]:
+                irregularities.append((variant, _irregularity_summary(pass_cfg, deviation)))
+    if not varied and cfg is not None and cfg.irregularities is not None:
+        irregularities.append(("the model file", _irregularity_summary(cfg, _deviation(cfg))))
+    droppers, roof_rows = [], []
+    for index in sorted(passes):
+        features = read_features(directory, index)
+        label = _pass_label(passes[index])
+        if features.get("droppers"):
+            droppers.append((label, features["droppers"]))
+        roof_rows += [(label, {**row, "source": "prescribed"}) for row in features.get("roof", ())]
     return ReportInput(
         title=f"Study: {directory}", kind="study", origin=" ".join(study.get("command") or ["catenary run"]),
         config_note=_config_note(study["config_file"], study["config_text"]), rows=rows, axes=axes, cfg=cfg,
         traces=traces, window_m=tuple(cfg.analysis.window_m) if cfg else None,
-        support_x_m=tuple(cfg.line.support_positions_m) if cfg else ())
+        support_x_m=tuple(cfg.line.support_positions_m) if cfg else (), irregularities=irregularities,
+        roof=roof_rows, droppers=droppers)
+
+
+def _variant_config(study: dict, values: dict):
+    """The model of a study's pass: its file's text with the pass's --set values (None if it does not parse)."""
+    from .core.config import ConfigError, load_yaml, parse_model_config
+    from .core.variants import set_key
+    try:
+        data = load_yaml(study["config_text"])
+        for key, value in values.items():
+            set_key(data, key, value)
+        return parse_model_config(data, study["config_file"], study["config_text"])
+    except (ConfigError, ValueError):
+        return None
+
+
+def _deviation(cfg):
+    if cfg is None or cfg.irregularities is None:
+        return None
+    from .core.line_features import contact_wire_deviation
+    return contact_wire_deviation(cfg)
+
+
+def _irregularity_summary(cfg, deviation) -> dict:
+    from .core.line_features import irregularity_summary
+    return irregularity_summary(cfg, cfg.analysis.window_m, deviation)
 
 
 def _batch_input(path: Path) -> ReportInput:
-    rows = []
+    rows, droppers = [], []
     for number, line in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
         if not line.strip():
             continue
@@ -134,6 +188,12 @@ def _batch_input(path: Path) -> ReportInput:
             raise HtmlReportError(f"{path}:{number}: a JSON line without speed_kmh is not a row of "
                                   "`catenary run --json`")
         row.setdefault("set", {})
+        if "dropper" in row:  # a pass's dropper statistics (analysis.dropper_statistics), under its rows
+            label = _pass_label(row)
+            if not droppers or droppers[-1][0] != label:
+                droppers.append((label, []))
+            droppers[-1][1].append({k: v for k, v in row.items() if k not in ("speed_kmh", "set")})
+            continue
         rows.append(row)
     if not rows:
         raise HtmlReportError(f"{path}: no rows")
@@ -145,7 +205,7 @@ def _batch_input(path: Path) -> ReportInput:
     return ReportInput(title=f"Batch run {path.name}", kind="batch run output",
                        origin=f"the output of catenary run --json in {path}",
                        config_note="not in a batch run's output (a study directory, catenary run --out, keeps it)",
-                       rows=rows, axes=list(axes.items()))
+                       rows=rows, axes=list(axes.items()), droppers=droppers)
 
 
 def _recording_input(path: Path) -> ReportInput:
@@ -153,11 +213,14 @@ def _recording_input(path: Path) -> ReportInput:
     from .recording.report import (
         ReportError,
         _filtered,
+        _irregularities,
         _recorded_model,
         _speed,
         analysis_settings,
         compute,
+        dropper_summaries,
         pantograph_passes,
+        roof_series,
     )
     try:
         rec = load_recording(str(path))
@@ -169,20 +232,29 @@ def _recording_input(path: Path) -> ReportInput:
     cfg = _recorded_model(rec)
     speed = _speed(rec)
     several = len({r["pass"] for r in results}) > 1
-    rows, traces = [], []
+    irregular, deviation = _irregularities(cfg, settings)
+    rows, traces, roof_rows = [], [], []
     for data, entry in zip(passes, results):
         row = {"speed_kmh": speed, "pantograph": data.pantograph + (f" pass {data.pass_index}" if several else ""),
                "set": {}, **{k: v for k, v in entry.items() if k not in ("pantograph", "pass")}}
         rows.append(row)
         filtered = _filtered(data, settings.cutoff_hz)
+        series = roof_series(rec, data, cfg, speed)
+        roof_rows += [(row["pantograph"], {"pantograph": data.pantograph, **r.summary(settings.window_m)})
+                      for r in series]
         traces.append(Trace(row["pantograph"], {data.pantograph: {
-            "x": data.position_m, "force": data.force_n if filtered is None else filtered, "uplift": data.uplift_m}}))
+            "x": data.position_m, "force": data.force_n if filtered is None else filtered, "uplift": data.uplift_m}},
+            deviation, [(r.label, r.position_m, r.z_m) for r in series]))
+    droppers = [(f"{block['topic']}" + (f", pass {block['pass']}" if several else ""), block["rows"])
+                for block in dropper_summaries(rec, settings, passes, cfg)]
     config_text = cfg.source_text if cfg is not None else ""
     return ReportInput(
         title=f"Recording {path.name}", kind="recording", origin=f"the recording {path}",
         config_note=_config_note(f"{cfg.name}.yaml attached to the recording", config_text) if cfg is not None
         else "no model config attached to the recording", rows=rows, axes=[], cfg=cfg, traces=traces,
-        window_m=tuple(settings.window_m), support_x_m=tuple(cfg.line.support_positions_m) if cfg else ())
+        window_m=tuple(settings.window_m), support_x_m=tuple(cfg.line.support_positions_m) if cfg else (),
+        irregularities=[("the recorded model", irregular)] if irregular is not None else [], roof=roof_rows,
+        droppers=droppers)
 
 
 def _pass_label(row: dict) -> str:
@@ -208,9 +280,16 @@ def _pyplot():
 
 
 def trace_figure(report: ReportInput, trace: Trace) -> str:
+    """Force over uplift against position; the contact wire's deviation under the force and z_b under the uplift
+    when the pass has them."""
+    from .plots import draw_deviation, draw_roof_motion
     plt = _pyplot()
-    fig, (ax_f, ax_u) = plt.subplots(2, 1, figsize=(10, 5.2), sharex=True)
-    for ax in (ax_f, ax_u):
+    panels = (["force"] + (["deviation"] if trace.deviation is not None else []) + ["uplift"]
+              + (["roof"] if trace.roof else []))
+    fig, axes = plt.subplots(len(panels), 1, figsize=(10, 5.2 + 2.0 * (len(panels) - 2)), sharex=True)
+    ax_of = dict(zip(panels, axes))
+    ax_f, ax_u = ax_of["force"], ax_of["uplift"]
+    for ax in axes:
         if report.window_m:
             ax.axvspan(*report.window_m, color="0.92", zorder=0, label="analysed spans")
         for x in report.support_x_m:
@@ -221,9 +300,30 @@ def trace_figure(report: ReportInput, trace: Trace) -> str:
         ax_u.plot(data["x"], 1000.0 * np.asarray(data["uplift"]), lw=0.9, label=name)
     ax_f.set_ylabel("contact force [N]\n(low-pass filtered)")
     ax_u.set_ylabel("uplift at contact [mm]")
-    ax_u.set_xlabel("position along the line [m]")
+    if trace.deviation is not None:
+        xs = [np.asarray(d["x"]) for d in trace.pantographs.values() if len(d["x"])]
+        draw_deviation(ax_of["deviation"], trace.deviation,
+                       (min(float(x.min()) for x in xs), max(float(x.max()) for x in xs)) if xs else None)
+        ax_of["deviation"].legend(loc="upper right", fontsize=8)
+    if trace.roof:
+        draw_roof_motion(ax_of["roof"], trace.roof)
+        ax_of["roof"].legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("position along the line [m]")
     ax_f.legend(loc="upper right", fontsize=8)
     ax_f.set_title(f"contact force and uplift, {trace.label}")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def dropper_figure(label: str, rows: list) -> str:
+    """Per dropper of one pass: its force range, the static force, the slack count (plots.draw_dropper_forces)."""
+    from .plots import draw_dropper_forces
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(10, 3.6))
+    draw_dropper_forces(ax, rows)
+    ax.set_title(f"dropper forces, {label} (droppers in the analysed spans)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
     return _png(fig)
 
@@ -471,6 +571,7 @@ def render(report: ReportInput, ranges=None) -> str:
     for trace in report.traces:
         parts.append(f"<figure><img alt='contact force and uplift, {html.escape(trace.label)}' "
                      f"src='data:image/png;base64,{trace_figure(report, trace)}'>{caption}</figure>")
+    parts += _feature_sections(report, caption)
     figure("speed", "Statistics against speed", speed_figure(report, ranges),
            "fewer than two speeds: nothing to draw against speed")
     figure("design", "Contact loss and sigma over the design axes", axes_figure(report),
@@ -479,6 +580,66 @@ def render(report: ReportInput, ranges=None) -> str:
            "no model config in this input: no stiffness")
     parts.append("</body></html>\n")
     return "\n".join(parts)
+
+
+def _number(value, scale: float = 1.0, spec: str = ".2f") -> str:
+    return "-" if value is None else format(value * scale, spec)
+
+
+def _table(head: list, body: list) -> str:
+    out = ["<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>"]
+    for cells in body:
+        out.append("<tr>" + "".join(f"<td class='text'>{html.escape(c)}</td>" if k == 0 else
+                                    f"<td>{html.escape(c)}</td>" for k, c in enumerate(cells)) + "</tr>")
+    return "\n".join(out + ["</table>"])
+
+
+def _feature_sections(report: ReportInput, caption: str) -> list:
+    """The sections of the line features the input has (none without them)."""
+    from .core.droppers import extremes
+    from .core.line_features import describe_irregularities
+    parts = []
+    if report.irregularities:
+        parts.append("<h2 id='irregularities'>Contact-wire irregularities</h2>")
+        parts.append("<p>The contact wire's static deviation from its design height (the model with its "
+                     "irregularities minus the same line without), drawn under the contact force above; RMS and "
+                     "peak over the analysed spans.</p><ul>")
+        parts += [f"<li>{html.escape(label)}: {html.escape(describe_irregularities(summary))}</li>"
+                  for label, summary in report.irregularities]
+        parts.append("</ul>")
+    if report.roof:
+        parts.append("<h2 id='roof'>Roof motion under the pantograph</h2>")
+        parts.append("<p>z_b over the analysed spans (drawn under the uplift above): prescribed by the model's "
+                     "base_motion, or recorded on pantograph/base_motion (held between messages).</p>")
+        parts.append(_table(["pass", "pantograph", "source", "RMS [mm]", "peak [mm]", "samples"], [
+            [label, str(row.get("pantograph", "")), f"{row['source']}: {row.get('topic') or row.get('motion')}",
+             _number(row["rms_m"], 1000.0), _number(row["peak_m"], 1000.0), str(row["n_samples"])]
+            for label, row in report.roof]))
+    if report.droppers:
+        parts.append("<h2 id='droppers'>Dropper forces</h2>")
+        parts.append("<p>Per dropper in the analysed spans: the largest and the smallest force over the pass, "
+                     "their range, the samples at which it was slack (0 N) and its static force.</p>")
+        if len(report.droppers) > 1:
+            parts.append(_table(["pass", "droppers", "max [N]", "min [N]", "largest range [N]", "slack droppers",
+                                 "slack samples"],
+                                [[label, str(e["droppers"]), _number(e["max_n"], spec=".1f"),
+                                  _number(e["min_n"], spec=".1f"), _number(e["range_n"], spec=".1f"),
+                                  str(e["slack_droppers"]), str(e["slack_steps"])]
+                                 for label, e in ((label, extremes(rows)) for label, rows in report.droppers)]))
+        for label, rows in report.droppers[:MAX_TRACE_PASSES]:
+            parts.append(f"<h3>{html.escape(label)}</h3>")
+            parts.append(f"<figure><img alt='dropper forces, {html.escape(label)}' "
+                         f"src='data:image/png;base64,{dropper_figure(label, rows)}'>{caption}</figure>")
+            parts.append(_table(["dropper", "x [m]", "max [N]", "min [N]", "range [N]", "static [N]",
+                                 "slack [samples]", "samples"],
+                                [["-" if r["dropper"] is None else str(r["dropper"]), f"{r['x_m']:.2f}",
+                                  f"{r['max_n']:.1f}", f"{r['min_n']:.1f}", f"{r['range_n']:.1f}",
+                                  _number(r.get("static_n"), spec=".1f"), str(r["slack_steps"]), str(r["steps"])]
+                                 for r in rows]))
+        if len(report.droppers) > MAX_TRACE_PASSES:
+            parts.append(f"<p class='note'>per dropper for the first {MAX_TRACE_PASSES} passes; the table above "
+                         "has every pass</p>")
+    return parts
 
 
 def write_report(path: str | Path, html_path: str | Path, ranges_path: str | Path | None = None) -> Path:

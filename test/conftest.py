@@ -76,7 +76,8 @@ _SLOW_TESTS = {
         'test_set_runs_every_combination_as_if_the_file_were_edited', 'test_set_table_marks_each_variant',
         'test_speed_above_70_percent_of_wave_speed_warns', 'test_stiffness_command',
         'test_validate_refuses_a_speed_outside_the_table', 'test_wave_speed_command',
-        'test_validate_exit_status_follows_the_rows', 'test_validate_with_jobs_gives_the_same_rows'},
+        'test_validate_exit_status_follows_the_rows', 'test_validate_with_jobs_gives_the_same_rows',
+        'test_run_prints_and_plots_the_line_features'},
     'test_core_analyses': {
         'test_a_pass_after_a_failed_one_is_that_of_a_new_simulation',
         'test_a_pass_runner_builds_a_new_simulation_for_another_model_mesh_or_step',
@@ -114,8 +115,14 @@ _SLOW_TESTS = {
                               'test_split_by_size_and_by_duration_gives_complete_files'},
     'test_recording_recover': {'test_sigkill_loses_at_most_the_flush_interval',
                                'test_truncated_files_recover_every_complete_chunk'},
+    'test_html_report': {'test_a_study_page_shows_the_line_features_of_its_passes',
+                         'test_a_recording_page_shows_the_recorded_line_features'},
     'test_recording_report': {'test_single_pantograph_report_equals_batch_statistics',
-                              'test_two_pantographs_side_by_side_and_cli_json'},
+                              'test_two_pantographs_side_by_side_and_cli_json',
+                              'test_recorded_dropper_forces_are_summarised_per_dropper_in_the_window',
+                              'test_every_dropper_recorded_every_step_gives_the_batch_pass_rows',
+                              'test_irregularities_are_described_and_drawn_from_the_recorded_model',
+                              'test_roof_motion_recorded_and_prescribed_over_the_window'},
     'test_recording_roundtrip': {'test_memory_kept_per_closed_chunk_is_small'},
 }
 _module_uses_ros: dict[str, bool] = {}

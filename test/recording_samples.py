@@ -237,3 +237,70 @@ class SchedulingProbe:
 
     def percentile_s(self, q: float) -> float:
         return float(np.percentile(self.late_s, q))
+
+
+def record_simulated_pass(path, cfg, speed_kmh=None, dropper_every=0, dropper_radius_m=None, roof=None,
+                          roof_every=1, parameters=None):
+    """Run one pass of the ModelConfig `cfg` (core Simulation, until past the analysed window) and record what
+    the sim node records of it for `catenary report`: the config metadata and attachment, the fast topics the
+    report reads, every `dropper_every` steps catenary/dropper_forces (the droppers within `dropper_radius_m`,
+    default a span, of the pantograph, as the node publishes them) and, with `roof` (a function t -> (z, z')),
+    every `roof_every` steps a pantograph/base_motion message that also drives the simulation
+    (set_base_state), as the node takes it (None: no message). Returns {'dropper_samples': [(log_ns, index, forces)],
+    'roof_samples': [(log_ns, z)], 'steps': n}."""
+    from geometry_msgs.msg import PointStamped, WrenchStamped
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Header
+
+    from catenary_ros.core.simulation import make_simulation
+    from catenary_ros.recording.metadata import encode_dict
+    from catenary_ros.recording.writer import McapRecorder
+    speed_kmh = cfg.simulation.speed_kmh if speed_kmh is None else speed_kmh
+    sim = make_simulation(cfg, speed_kmh=speed_kmh, end='window')
+    radius = cfg.line.span_length_m if dropper_radius_m is None else dropper_radius_m
+    rec = McapRecorder(str(path))
+    rec.add_metadata('catenary_ros.config', encode_dict(cfg.to_dict()))
+    rec.add_metadata('catenary_ros.parameters', encode_dict({'speed_kmh': float(speed_kmh), **(parameters or {})}))
+    name = cfg.source_path.name if cfg.source_path else f'{cfg.name}.yaml'
+    rec.add_attachment(name, 'application/yaml', cfg.source_text.encode('utf-8'), 0)
+    for topic, cls in (('/contact/force', WrenchStamped), ('/pantograph/panhead_height', PointStamped),
+                       ('/catenary/uplift', PointStamped), ('/catenary/support_uplift', PointStamped)):
+        rec.register(topic, cls, qos())
+    if dropper_every:
+        rec.register('/catenary/dropper_forces', JointState, qos(10))
+    if roof is not None:
+        rec.register('/pantograph/base_motion', JointState, qos(10))
+    out = {'dropper_samples': [], 'roof_samples': [], 'steps': 0}
+    while not sim.finished:
+        k = sim.step_index
+        state = roof(sim.time_s) if roof is not None and k % roof_every == 0 else None
+        if state is not None:   # received before the step, at the time of the last one
+            time_ns = round(sim.time_s * NS)
+            z, z_dot = state
+            sim.set_base_state(0, z, z_dot)
+            rec.write('/pantograph/base_motion', JointState(header=Header(stamp=stamp(time_ns)), name=['roof'],
+                                                            position=[z], velocity=[z_dot]), time_ns)
+            out['roof_samples'].append((time_ns, z))
+        sample = sim.step().pantographs[0]
+        time_ns = round(sim.time_s * NS)
+        force = WrenchStamped()
+        force.header.stamp = stamp(time_ns)
+        force.wrench.force.z = float(sample.contact_force_n)
+        rec.write('/contact/force', force, time_ns)
+        for topic, x, z in (('/pantograph/panhead_height', sample.position_m, 0.0),
+                            ('/catenary/uplift', sample.position_m, sample.uplift_m),
+                            ('/catenary/support_uplift', sample.nearest_support_x_m, sample.nearest_support_uplift_m)):
+            p = PointStamped()
+            p.header.stamp = stamp(time_ns)
+            p.point.x, p.point.z = float(x), float(z)
+            rec.write(topic, p, time_ns)
+        if dropper_every and sim.step_index % dropper_every == 0:
+            near = sim.droppers_near(radius)
+            forces = sim.dropper_forces()[near]
+            rec.write('/catenary/dropper_forces',
+                      JointState(header=Header(stamp=stamp(time_ns)), name=[f'dropper_{j}' for j in near.tolist()],
+                                 position=sim.dropper_positions_m[near].tolist(), effort=forces.tolist()), time_ns)
+            out['dropper_samples'].append((time_ns, near, forces))
+    rec.close()
+    out['steps'] = sim.step_index
+    return out

@@ -92,6 +92,44 @@ def test_run_table_and_plots(small_config, tmp_path):
     for name in ('contact_force_150kmh.png', 'uplift_150kmh.png'):
         data = (out / name).read_bytes()
         assert data.startswith(b'\x89PNG') and len(data) > 10_000, name
+    assert sorted(p.name for p in out.iterdir()) == ['contact_force_150kmh.png', 'uplift_150kmh.png']
+    assert _png_height(out / 'contact_force_150kmh.png') == 4 * 110
+    assert not any(line.startswith('# ') for line in lines[1:])      # no line features: no comment lines
+
+
+def _png_height(path: Path) -> int:
+    return int.from_bytes(path.read_bytes()[20:24], 'big')
+
+
+def test_run_prints_and_plots_the_line_features(small_config, tmp_path):
+    """A model with irregularities, roof sines and dropper statistics: a line naming the irregularities above the
+    table, the roof's RMS and peak and the dropper table under the pass's row, and their figures."""
+    from catenary_ros.core.config import load_model_config
+    from catenary_ros.core.line_features import describe_irregularities, irregularity_summary
+    d = yaml.safe_load(small_config.read_text())
+    d['analysis']['dropper_statistics'] = True
+    d['irregularities'] = {'random_profile': {'seed': 5, 'bands': [{'wavelengths_m': [20.0, 60.0], 'rms_m': 0.003}]}}
+    span_s = 63.0 / (250 / 3.6)
+    d['pantograph']['base_motion'] = {'sines': [{'amplitude_m': 0.002, 'frequency_hz': 4 / span_s}]}
+    config = write_config(tmp_path / 'features.yaml', d)
+    out = tmp_path / 'plots'
+    result = catenary('run', '--config', config, '--speed', 250, '--plot', out)
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    cfg = load_model_config(config)
+    summary = irregularity_summary(cfg, cfg.analysis.window_m)
+    assert lines[1] == f'# irregularities: {describe_irregularities(summary)}'
+    assert lines[2].startswith('speed') and lines[3].split()[:2] == ['250', 'pantograph']
+    roof = lines[4]
+    assert roof.startswith('# roof motion under pantograph at 250 km/h (sines 2 mm at ')
+    rms = float(roof.split('z_b ')[1].split(' mm RMS')[0])
+    assert rms == pytest.approx(2.0 / 2 ** 0.5, rel=0.005)          # whole periods over the span: A / sqrt(2)
+    assert lines[6].split()[-1] == 'static[N]'
+    droppers = [line.split() for line in lines[7:]]
+    assert len(droppers) == 9 and all(float(cells[-1]) > 0 for cells in droppers)
+    assert sorted(p.name for p in out.iterdir()) == ['contact_force_250kmh.png', 'dropper_forces_250kmh.png',
+                                                     'roof_motion_250kmh.png', 'uplift_250kmh.png']
+    assert _png_height(out / 'contact_force_250kmh.png') == 6 * 110             # the deviation under the force
 
 
 def ranges_file(path: Path, speed: float, fm_range) -> Path:

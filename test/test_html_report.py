@@ -4,6 +4,7 @@ table holds the rows with the EN 50318 colours, each figure names the command an
 from __future__ import annotations
 
 import base64
+import html
 import json
 import os
 import re
@@ -164,3 +165,127 @@ def test_an_unreadable_input_is_one_line(tmp_path):
         result = catenary('report', path, '--html', tmp_path / 'page.html')
         assert result.returncode == 1 and len(result.stderr.strip().splitlines()) == 1, result.stderr
         assert str(path) in result.stderr and 'Traceback' not in result.stderr
+
+
+# --------------------------------------------------------------------------- the line features
+SPEED_KMH = 250.0
+ROOF_AMPLITUDE_M = 0.002
+
+
+def _png_size(image: bytes) -> tuple[int, int]:
+    return int.from_bytes(image[16:20], 'big'), int.from_bytes(image[20:24], 'big')
+
+
+def feature_config(path: Path, dropper_statistics=True, irregular=True, roof=True) -> Path:
+    """small_seed_line with the line features: dropper statistics, a random profile with dropper length errors,
+    and roof sines of whole periods over the analysed span at SPEED_KMH (so their RMS is A / sqrt(2))."""
+    import yaml
+    data = yaml.safe_load(path.read_text())
+    data['analysis']['dropper_statistics'] = dropper_statistics
+    if irregular:
+        data['irregularities'] = {
+            'random_profile': {'seed': 5, 'psd': {'a': 1e-6, 'k0_rad_m': 0.1, 'wavelengths_m': [13.5, 189.0]}},
+            'dropper_length_error': {'std_m': 0.002, 'seed': 2}}
+    if roof:
+        span_s = data['line']['span_length_m'] / (SPEED_KMH / 3.6)
+        data['pantograph']['base_motion'] = {'sines': [{'amplitude_m': ROOF_AMPLITUDE_M,
+                                                        'frequency_hz': 5 / span_s}]}
+    out = path.with_name('features.yaml')
+    out.write_text(yaml.safe_dump(data, sort_keys=False))
+    return out
+
+
+def run_cli(capsys, *args) -> list[str]:
+    from catenary_ros.cli import main
+    assert main([str(a) for a in args]) == 0
+    return capsys.readouterr().out.splitlines()
+
+
+def test_a_study_page_shows_the_line_features_of_its_passes(small_config, tmp_path, capsys):
+    from catenary_ros.core.config import load_model_config
+    from catenary_ros.core.line_features import describe_irregularities, irregularity_summary
+    from catenary_ros.html_report import write_report
+    config = feature_config(small_config)
+    cfg = load_model_config(config)
+    out = tmp_path / 'study'
+    command = ('run', '--config', config, '--speed', SPEED_KMH, 300, '--json', '--out', out)
+    lines = [json.loads(line) for line in run_cli(capsys, *command)]
+    rows = [r for r in lines if 'dropper' not in r]
+    droppers = [r for r in lines if 'dropper' in r]
+    assert len(rows) == 2 and len(droppers) == 2 * 9                    # 9 droppers in the analysed span
+    assert all(r['static_n'] > 0 for r in droppers) and any(r['slack_steps'] for r in droppers)
+    # a resumed study prints the same dropper lines, read back from the store
+    again = [json.loads(line) for line in run_cli(capsys, *command)]
+    assert [r for r in again if 'dropper' in r] == droppers
+    write_report(out, tmp_path / 'page.html')
+    text = (tmp_path / 'page.html').read_text()
+    page = Page(text)
+    assert_self_contained(text, page)
+    assert page.sections == ['statistics', 'traces', 'irregularities', 'roof', 'droppers', 'speed', 'design',
+                             'stiffness']
+    summary = irregularity_summary(cfg, cfg.analysis.window_m)
+    assert html.escape(describe_irregularities(summary)) in text
+    # roof: whole periods over the span: RMS A / sqrt(2), peak A (to the 1 ms sampling)
+    (roof,) = [cells for cells in page.cells if len(cells) == 6 and cells[0][1] == f'{SPEED_KMH:g} km/h']
+    assert roof[2][1].startswith('prescribed: sines 2 mm at ')
+    assert float(roof[3][1]) == pytest.approx(1000 * ROOF_AMPLITUDE_M / 2 ** 0.5, rel=0.005)
+    assert float(roof[4][1]) == pytest.approx(1000 * ROOF_AMPLITUDE_M, rel=0.005)
+    # droppers: a row per pass (its extremes), then per dropper what `catenary run` printed
+    tables = [cells for cells in page.cells if len(cells) == 8 and cells[0][0] == 'text']
+    per_dropper = [cells for cells in tables if cells[0][1].isdigit()]
+    assert len(per_dropper) == len(droppers)
+    for cells, row in zip(per_dropper, droppers):
+        assert [c for _, c in cells] == [str(row['dropper']), f"{row['x_m']:.2f}", f"{row['max_n']:.1f}",
+                                         f"{row['min_n']:.1f}", f"{row['range_n']:.1f}", f"{row['static_n']:.1f}",
+                                         str(row['slack_steps']), str(row['steps'])]
+    # the traces have the deviation and the roof panels: 2 more than force and uplift
+    widths_heights = [_png_size(image) for image in page.images()]
+    assert widths_heights[0][1] == round(80 * (5.2 + 2 * 2.0))
+
+
+def test_a_study_without_line_features_shows_none(small_config, tmp_path, capsys):
+    from catenary_ros.html_report import write_report
+    config = feature_config(small_config, dropper_statistics=False, irregular=False, roof=False)
+    out = tmp_path / 'study'
+    run_cli(capsys, 'run', '--config', config, '--speed', SPEED_KMH, '--json', '--out', out)
+    assert not (out / 'features').exists()
+    write_report(out, tmp_path / 'page.html')
+    page = Page((tmp_path / 'page.html').read_text())
+    assert page.sections == ['statistics', 'traces', 'speed', 'design', 'stiffness']
+    assert _png_size(page.images()[0])[1] == round(80 * 5.2)
+
+
+def test_a_batch_run_output_page_shows_its_dropper_lines(small_config, tmp_path, capsys):
+    from catenary_ros.html_report import write_report
+    config = feature_config(small_config, irregular=False, roof=False)
+    lines = run_cli(capsys, 'run', '--config', config, '--speed', SPEED_KMH, 300, '--json')
+    (tmp_path / 'rows.jsonl').write_text('\n'.join(lines) + '\n')
+    write_report(tmp_path / 'rows.jsonl', tmp_path / 'page.html')
+    page = Page((tmp_path / 'page.html').read_text())
+    assert page.sections == ['statistics', 'traces', 'droppers', 'speed', 'design', 'stiffness']
+    statistics = page.cells[:3]                         # the header and a row per pass, not per dropper
+    assert [cells[0][1] for cells in statistics[1:]] == [f'{SPEED_KMH:g}', '300']
+    assert len(page.images()) == 1 + 2                  # against speed, a dropper figure per pass
+
+
+def test_a_recording_page_shows_the_recorded_line_features(tmp_path):
+    pytest.importorskip('rclpy')
+    sys.path.insert(0, str(Path(__file__).parent))
+    import math
+
+    from bench._common import small_seed_line
+    from catenary_ros.core.config import load_model_config
+    from catenary_ros.html_report import write_report
+    from recording_samples import record_simulated_pass
+    cfg = load_model_config(feature_config(small_seed_line(tmp_path), roof=False))
+    w = 4 * math.pi
+    record_simulated_pass(tmp_path / 'run.mcap', cfg, speed_kmh=300.0, dropper_every=20,
+                          roof=lambda t: (0.003 * math.sin(w * t), 0.003 * w * math.cos(w * t)))
+    write_report(tmp_path / 'run.mcap', tmp_path / 'page.html')
+    text = (tmp_path / 'page.html').read_text()
+    page = Page(text)
+    assert_self_contained(text, page)
+    assert page.sections == ['statistics', 'traces', 'irregularities', 'roof', 'droppers', 'speed', 'design',
+                             'stiffness']
+    assert 'recorded: /pantograph/base_motion' in text
+    assert len(page.images()) == 3            # the pass (with deviation and roof), its droppers, the stiffness

@@ -169,3 +169,165 @@ def test_plot_scaled_to_the_window_titled_with_line_and_speed_and_linked(tmp_pat
     assert low <= f[inside].min() and high >= f[inside].max()           # the whole window is in view
     assert shown['title'].startswith('seed_ktx at 300 km/h, pantograph: Fm ')
     assert 'analysed window 252-378 m' in shown['legend'][0]
+
+
+# --------------------------------------------------------------------------- the line features
+REPORT_KEYS = {'file', 'config', 'speed_kmh', 'window_m', 'window_source', 'filter_cutoff_hz', 'pantographs',
+               'plots', 'out_dir'}
+PASS_KEYS = {'pantograph', 'pass', 'position_range_m', *statistics.ContactStatistics.__dataclass_fields__}
+PLOT_DPI = 110
+
+
+def _png_height(path) -> int:
+    with open(path, 'rb') as f:
+        head = f.read(24)
+    assert head[:8] == b'\x89PNG\r\n\x1a\n'
+    return int.from_bytes(head[20:24], 'big')
+
+
+def _small_line(tmp_path, **sections):
+    """The seed line cut to 3 spans (bench/_common.py) with model sections added; its ModelConfig."""
+    import yaml
+
+    from bench._common import small_seed_line
+    from catenary_ros.core.config import load_model_config
+    path = small_seed_line(tmp_path)
+    data = yaml.safe_load(path.read_text())
+    for key, value in sections.items():
+        section, _, name = key.partition('__')
+        if name:
+            data[section][name] = value
+        else:
+            data[section] = value
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return load_model_config(path)
+
+
+def test_without_line_features_the_report_has_what_it_had(tmp_path):
+    path = tmp_path / 'run.mcap'
+    _write(path, [''], int(420 / SPEED / (DT_NS * 1e-9)))
+    report = build_report(path, out_dir=str(tmp_path / 'out'))
+    assert set(report) == REPORT_KEYS
+    assert set(report['pantographs'][0]) == PASS_KEYS
+    (png,) = report['plots']
+    assert _png_height(png) == round(6.5 * PLOT_DPI)                # two panels: force and uplift
+    md = (tmp_path / 'out' / 'report.md').read_text()
+    assert '## ' not in md
+    assert set(json.loads((tmp_path / 'out' / 'report.json').read_text())) == REPORT_KEYS - {'out_dir'}
+
+
+def test_recorded_dropper_forces_are_summarised_per_dropper_in_the_window(tmp_path):
+    """As the node records them (the droppers within a span of the pantograph, every 20 steps): per dropper in
+    the window, the extremes, the samples at 0 N and the static force, from the recorded samples."""
+    from catenary_ros.core.catenary import CatenaryModel
+    from recording_samples import record_simulated_pass
+    cfg = _small_line(tmp_path, analysis__dropper_statistics=True)
+    recorded = record_simulated_pass(tmp_path / 'run.mcap', cfg, speed_kmh=300.0, dropper_every=20)
+    report = build_report(tmp_path / 'run.mcap', out_dir=str(tmp_path / 'out'))
+    (block,) = report['dropper_forces']
+    assert block['topic'] == '/catenary/dropper_forces' and block['pass'] == 0
+    model = CatenaryModel(cfg)
+    x0, x1 = cfg.analysis.window_m
+    inside = np.flatnonzero((model.dropper_x >= x0) & (model.dropper_x <= x1))
+    assert [r['dropper'] for r in block['rows']] == inside.tolist()
+    for row in block['rows']:
+        j = row['dropper']
+        samples = np.array([forces[list(near).index(j)] for _, near, forces in recorded['dropper_samples']
+                            if j in near])
+        assert row['x_m'] == model.dropper_x[j]
+        assert row['max_n'] == samples.max() and row['min_n'] == samples.min()
+        assert row['range_n'] == samples.max() - samples.min()
+        assert row['slack_steps'] == int(np.sum(samples == 0.0)) and row['steps'] == len(samples)
+        assert row['static_n'] == model.static.dropper_tension_n[j]
+    assert any(r['slack_steps'] for r in block['rows'])               # at 300 km/h some go slack
+    md = (tmp_path / 'out' / 'report.md').read_text()
+    assert '## Dropper forces: /catenary/dropper_forces' in md
+    first = block['rows'][0]
+    assert (f'| {first["dropper"]} | {first["x_m"]:.2f} | {first["max_n"]:.1f} | {first["min_n"]:.1f} |'
+            in md)
+    pass_png, dropper_png = report['plots']
+    assert dropper_png.endswith('run_catenary_dropper_forces.png') and _png_height(dropper_png) > 0
+    assert '![run_catenary_dropper_forces](run_catenary_dropper_forces.png)' in md
+
+
+def test_every_dropper_recorded_every_step_gives_the_batch_pass_rows(tmp_path):
+    """One summary (core/droppers.py): a recording holding every dropper's force at every step reports the rows
+    `catenary run` gives for the same pass, number for number."""
+    from catenary_ros.core.analyses import PassRunner
+    from recording_samples import record_simulated_pass
+    cfg = _small_line(tmp_path, analysis__dropper_statistics=True)
+    record_simulated_pass(tmp_path / 'run.mcap', cfg, speed_kmh=300.0, dropper_every=1,
+                          dropper_radius_m=cfg.line.length_m)
+    report = build_report(tmp_path / 'run.mcap', out_dir=str(tmp_path / 'out'), plots=False)
+    batch = PassRunner().run(cfg, 300.0)
+    assert report['dropper_forces'][0]['rows'] == list(batch.droppers)
+    assert batch.droppers[0]['steps'] == batch.rows[0]['steps']
+
+
+def test_irregularities_are_described_and_drawn_from_the_recorded_model(tmp_path):
+    """A measured profile 4 mm above the design everywhere: the report names it, the contact wire's deviation is
+    4 mm RMS and peak (closed form), and the pass's figure has the deviation panel. The profile is a file beside
+    the model file, so the report takes its values from the recording's config metadata."""
+    from recording_samples import record_simulated_pass
+    (tmp_path / 'profile.csv').write_text('position_m, deviation_m\n0, 0.004\n500, 0.004\n')
+    cfg = _small_line(tmp_path, irregularities={'measured_profile': {'file': 'profile.csv'}})
+    record_simulated_pass(tmp_path / 'run.mcap', cfg, speed_kmh=250.0)
+    report = build_report(tmp_path / 'run.mcap', out_dir=str(tmp_path / 'out'))
+    irregular = report['irregularities']
+    assert irregular['parts'] == [{'kind': 'measured_profile', 'file': str(tmp_path / 'profile.csv'), 'points': 2}]
+    assert irregular['window_m'] == list(cfg.analysis.window_m)
+    assert irregular['rms_m'] == pytest.approx(0.004, abs=1e-12)
+    assert irregular['peak_m'] == pytest.approx(0.004, abs=1e-12)
+    (png,) = report['plots']
+    assert _png_height(png) == round((6.5 + 2.3) * PLOT_DPI)         # force, deviation, uplift
+    md = (tmp_path / 'out' / 'report.md').read_text()
+    assert '## Contact-wire irregularities' in md and 'contact wire 4 mm RMS, peak 4 mm' in md
+    assert set(report) == REPORT_KEYS | {'irregularities'}
+
+
+def test_roof_motion_recorded_and_prescribed_over_the_window(tmp_path):
+    """A recorded pantograph/base_motion (a 3 mm, 2 Hz sine that stops at 1.0 s; stale 0.1 s later, as the node
+    takes it) and the model's prescribed sines: z_b over the pass, RMS and peak over the window."""
+    from recording_samples import record_simulated_pass
+    amplitude, frequency = 0.003, 2.0
+
+    def roof(t):
+        if t > 1.0:
+            return None
+        w = 2 * math.pi * frequency
+        return amplitude * math.sin(w * t), amplitude * w * math.cos(w * t)
+
+    cfg = _small_line(tmp_path, pantograph__base_motion={'sines': [{'amplitude_m': 0.002, 'frequency_hz': 1.5}]})
+    recorded = record_simulated_pass(tmp_path / 'run.mcap', cfg, speed_kmh=300.0, roof=roof, roof_every=5,
+                                     parameters={'actuator_timeout_s': 0.1})
+    report = build_report(tmp_path / 'run.mcap', out_dir=str(tmp_path / 'out'))
+    (entry,) = report['pantographs']
+    got, prescribed = entry['base_motion']
+    # by hand: each sample holds the last message before it, until the message is 0.1 s old
+    from catenary_ros.recording.loader import load_recording
+    rec = load_recording(str(tmp_path / 'run.mcap'))
+    t_ns = rec.topics['/contact/force'].log_time_ns
+    x = rec.topics['/pantograph/panhead_height'].fields['point'][:, 0]
+    sent_ns = np.array([t for t, _ in recorded['roof_samples']])
+    sent_z = np.array([z for _, z in recorded['roof_samples']])
+    last = np.searchsorted(sent_ns, t_ns, side='right') - 1
+    fresh = (last >= 0) & (t_ns - sent_ns[np.maximum(last, 0)] <= 100_000_000)
+    inside = fresh & (x >= cfg.analysis.window_m[0]) & (x <= cfg.analysis.window_m[1])
+    z = sent_z[last[inside]]
+    assert got == {'source': 'recorded', 'topic': '/pantograph/base_motion', 'n_samples': int(inside.sum()),
+                   'rms_m': pytest.approx(math.sqrt(np.mean(z * z)), rel=1e-12),
+                   'peak_m': pytest.approx(np.abs(z).max(), rel=1e-12)}
+    assert 0.95 * amplitude < got['peak_m'] <= amplitude
+    window = (x >= cfg.analysis.window_m[0]) & (x <= cfg.analysis.window_m[1])
+    assert got['n_samples'] < window.sum()                              # stale from 1.1 s: inside the window
+    # the model's sines at each sample's time (closed form), over the whole window
+    zp = 0.002 * np.sin(2 * math.pi * 1.5 * t_ns[window] * 1e-9)
+    assert prescribed['source'] == 'prescribed' and prescribed['motion'] == 'sines 2 mm at 1.5 Hz'
+    assert prescribed['n_samples'] == int(window.sum())
+    assert prescribed['rms_m'] == pytest.approx(math.sqrt(np.mean(zp * zp)), rel=1e-12)
+    assert prescribed['peak_m'] == pytest.approx(np.abs(zp).max(), rel=1e-12)
+    (png,) = report['plots']
+    assert _png_height(png) == round((6.5 + 2.3) * PLOT_DPI)         # force, uplift, roof
+    md = (tmp_path / 'out' / 'report.md').read_text()
+    assert '| pantograph | recorded: /pantograph/base_motion | ' in md
+    assert f'| {1000 * prescribed["rms_m"]:.2f} | {1000 * prescribed["peak_m"]:.2f} |' in md

@@ -262,6 +262,7 @@ class SpeedRun:
     support_x_m: tuple
     warnings: tuple
     droppers: tuple = ()            # per dropper in the window (analysis.dropper_statistics; droppers.py rows)
+    roof: tuple = ()                # per pantograph with a base_motion: its z_b over the window (roof_rows())
 
 
 class PassRunner:
@@ -300,7 +301,8 @@ class PassRunner:
         guard = StateGuard(cfg.guard)
         droppers = None
         if cfg.analysis.dropper_statistics:
-            droppers = DropperForceStatistics(sim.model.dropper_x, sim.window_m)
+            droppers = DropperForceStatistics(sim.model.dropper_x, sim.window_m,
+                                              static_n=sim.model.static.dropper_tension_n)
         catenary = sim.catenary
         breach = None
         while breach is None and not sim.finished:
@@ -325,7 +327,19 @@ class PassRunner:
             histories[name] = sim.history(k)
         return SpeedRun(speed_kmh=float(speed_kmh), rows=rows, histories=histories, window_m=tuple(sim.window_m),
                         support_x_m=tuple(cfg.line.support_positions_m), warnings=warnings,
-                        droppers=tuple(droppers.rows()) if droppers is not None else ())
+                        droppers=tuple(droppers.rows()) if droppers is not None else (),
+                        roof=tuple(roof_rows(cfg, histories, speed_kmh, sim.window_m)))
+
+
+def roof_rows(cfg: ModelConfig, histories: dict, speed_kmh: float, window_m) -> list[dict]:
+    """Per pantograph with a prescribed base_motion: {"pantograph", "motion", "rms_m", "peak_m", "n_samples"} of
+    its z_b over the pass's samples in ``window_m`` (none without one)."""
+    if not any(p.base_motion is not None for p in cfg.pantographs):
+        return []
+    from .line_features import describe_base_motion, prescribed_roof_motion, roof_summary
+    motions = {p.name: p.base_motion for p in cfg.pantographs}
+    return [{"pantograph": name, "motion": describe_base_motion(motions[name]), **roof_summary(z, x, window_m)}
+            for name, (x, z) in prescribed_roof_motion(cfg, histories, speed_kmh).items()]
 
 
 def run_speed(cfg: ModelConfig, speed_kmh: float, *, time_step_s: float | None = None,

@@ -35,6 +35,8 @@ class PassOutcome:
     error: str | None = None
     run: object = None        # the SpeedRun when the pass ran now (None: read from the store, or refused)
     stored: bool = False
+    droppers: tuple = ()      # its dropper statistics (analysis.dropper_statistics; core/droppers.py rows)
+    roof: tuple = ()          # its roof motion per pantograph with a base_motion (analyses.roof_rows)
 
 
 def plan(variants: Sequence, speeds_kmh: Sequence[float] | None) -> list[StudyPass]:
@@ -62,7 +64,10 @@ def run_study(passes: Sequence[StudyPass], *, jobs: int = 1, scheduler: str | No
     for p in passes:
         if p.index in done:
             stored = done[p.index]
-            ready[p.index] = PassOutcome(p, stored.rows, stored.error, stored=True)
+            features = store.read_features(p.index)
+            ready[p.index] = PassOutcome(p, stored.rows, stored.error, stored=True,
+                                         droppers=tuple(features.get("droppers", ())),
+                                         roof=tuple(features.get("roof", ())))
         elif p.error is not None:
             ready[p.index] = outcome = PassOutcome(p, [], p.error)
             if store is not None:
@@ -85,11 +90,17 @@ def run_study(passes: Sequence[StudyPass], *, jobs: int = 1, scheduler: str | No
         if isinstance(result, PassFailure):
             outcome = PassOutcome(p, [], result.error)
         else:
-            outcome = PassOutcome(p, result.rows, run=result)
+            outcome = PassOutcome(p, result.rows, run=result, droppers=result.droppers, roof=result.roof)
         if store is not None:
+            ran = outcome.run is not None
+            roof = None
+            if ran and result.roof:  # (the traces hold z_b beside the force for the report)
+                from ..core.line_features import prescribed_roof_motion
+                roof = prescribed_roof_motion(p.cfg, result.histories, p.speed_kmh)
             store.write(index, p.variant.values, rows=outcome.rows, error=outcome.error, speed_kmh=p.speed_kmh,
-                        histories=result.histories if outcome.run is not None else None,
-                        cutoff_hz=p.cfg.analysis.filter_cutoff_hz)
+                        histories=result.histories if ran else None, cutoff_hz=p.cfg.analysis.filter_cutoff_hz,
+                        features={"droppers": list(result.droppers), "roof": list(result.roof)} if ran else None,
+                        roof=roof)
         if progress is not None:
             progress.advance()
         if not keep_runs:

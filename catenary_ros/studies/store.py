@@ -5,7 +5,9 @@
     DIR/rows.csv            one line per pantograph and pass (an error line for a failed pass), in the order the
                             passes finished; column ``pass`` is the pass's place in the study
     DIR/traces/pass-N.npz   each pass's contact force (low-pass filtered) and uplift against position, thinned,
-                            for the HTML report
+                            for the HTML report (and a prescribed roof motion's z_b)
+    DIR/features/pass-N.json  a pass's line features, when its model has them: the dropper statistics
+                            (analysis.dropper_statistics) and the roof motion's RMS and peak
 
 Why CSV and not Parquet: a pass's lines are appended with one write and an fsync as it finishes, so what is in the
 file is what has finished; Parquet files cannot be appended to (a file per pass, or rewriting the table, instead),
@@ -33,6 +35,7 @@ from ..core.analyses import RESULT_KEYS
 DEFINITION = "study.json"
 ROWS = "rows.csv"
 TRACES = "traces"
+FEATURES = "features"
 FORMAT = 1
 #: the definition's items that must match for a rerun to resume the study (the rest is information)
 IDENTITY = ("config_sha256", "axes", "speeds_kmh", "time_step_s", "element_length_m")
@@ -148,9 +151,11 @@ class StudyStore:
 
     # ----------------------------------------------------------------- writing
     def write(self, index: int, values: dict, rows: list[dict] | None = None, error: str | None = None,
-              speed_kmh: float | None = None, histories: dict | None = None, cutoff_hz: float | None = None) -> None:
+              speed_kmh: float | None = None, histories: dict | None = None, cutoff_hz: float | None = None,
+              features: dict | None = None, roof: dict | None = None) -> None:
         """Append pass ``index`` (its --set ``values``): its rows, or its error (at ``speed_kmh``); and its
-        traces."""
+        traces (with ``roof``: {pantograph: (x, z_b)}) and its line ``features`` (written before the rows: a
+        pass in rows.csv has them)."""
         axis = [json.dumps(values.get(key)) for key in self.axis_keys]
         if error is not None:
             assert RESULT_KEYS[0] == "speed_kmh"
@@ -158,7 +163,9 @@ class StudyStore:
         else:
             lines = [[index, *axis, *[_cell(row[key]) for key in RESULT_KEYS], ""] for row in rows]
         if histories:
-            self._write_traces(index, histories, cutoff_hz)
+            self._write_traces(index, histories, cutoff_hz, roof or {})
+        if features and any(features.values()):
+            self._write_features(index, features)
         data = "".join(_csv_line(cells) for cells in lines).encode()
         try:
             fd = os.open(self.directory / ROWS, os.O_WRONLY | os.O_APPEND)
@@ -170,7 +177,19 @@ class StudyStore:
         except OSError as exc:
             raise StoreError(f"--out {self.directory}: cannot write {ROWS}: {exc.strerror or exc}") from None
 
-    def _write_traces(self, index: int, histories: dict, cutoff_hz: float | None) -> None:
+    def _write_features(self, index: int, features: dict) -> None:
+        directory = self.directory / FEATURES
+        try:
+            directory.mkdir(exist_ok=True)
+            _write_atomically(directory / f"pass-{index:06d}.json", json.dumps(features) + "\n")
+        except (OSError, StoreError):
+            pass  # (as the traces: for the report and the table's comments; the rows are what the study is)
+
+    def read_features(self, index: int) -> dict:
+        """A stored pass's line features ({} when it has none)."""
+        return read_features(self.directory, index)
+
+    def _write_traces(self, index: int, histories: dict, cutoff_hz: float | None, roof: dict) -> None:
         from ..core.statistics import lowpass
         arrays = {}
         for k, (name, h) in enumerate(histories.items()):
@@ -182,6 +201,8 @@ class StudyStore:
             arrays[f"name_{k}"] = np.array(name)
             for field, values in (("x", x), ("force", force), ("uplift", uplift)):
                 arrays[f"{field}_{k}"] = np.asarray(values[::stride], dtype=np.float32)
+            if name in roof:  # (its samples are those of x: the history's on the line)
+                arrays[f"roof_{k}"] = np.asarray(roof[name][1][::stride], dtype=np.float32)
         path = self.directory / TRACES / f"pass-{index:06d}.npz"
         tmp = path.with_suffix(".tmp.npz")
         try:
@@ -192,10 +213,21 @@ class StudyStore:
 
 
 def read_traces(path: Path) -> dict[str, dict[str, np.ndarray]]:
-    """{pantograph: {"x", "force", "uplift"}} of one traces/pass-N.npz."""
+    """{pantograph: {"x", "force", "uplift"[, "roof"]}} of one traces/pass-N.npz ("roof": z_b of a prescribed
+    roof motion)."""
     with np.load(path) as data:
         names = sorted(k for k in data.files if k.startswith("name_"))
-        return {str(data[n]): {f: data[f"{f}_{n[5:]}"] for f in ("x", "force", "uplift")} for n in names}
+        return {str(data[n]): {f: data[f"{f}_{n[5:]}"] for f in ("x", "force", "uplift", "roof")
+                               if f"{f}_{n[5:]}" in data.files} for n in names}
+
+
+def read_features(directory: Path, index: int) -> dict:
+    """features/pass-N.json of a study directory: {"droppers": [...], "roof": [...]} ({} when absent)."""
+    path = Path(directory) / FEATURES / f"pass-{index:06d}.json"
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
 
 
 def parse_result_row(row: dict) -> dict:
