@@ -35,9 +35,17 @@ def _series(seed, n):
     return t, x, f, u, sx, su
 
 
-def _write(path, namespaces, n, attach=True, end_spike_n=None):
+def _roof_z(k):
+    return 0.001 * math.sin(2 * math.pi * k / 400)
+
+
+def _write(path, namespaces, n, attach=True, end_spike_n=None, roof_ns=None):
+    """A recording of `n` steps of made-up series; with `roof_ns`, that pantograph's base_motion every 10 steps."""
     from geometry_msgs.msg import PointStamped, WrenchStamped
+    from sensor_msgs.msg import JointState
     rec = McapRecorder(str(path))
+    if roof_ns is not None:
+        rec.register(roof_ns + '/pantograph/base_motion', JointState, qos())
     if attach:
         with open(SEED, 'rb') as f:
             rec.add_attachment('seed_ktx.yaml', 'application/yaml', f.read(), 0)
@@ -53,6 +61,8 @@ def _write(path, namespaces, n, attach=True, end_spike_n=None):
             series[ns][2][-20:] = end_spike_n
     for k in range(n):
         time_ns = k * DT_NS
+        if roof_ns is not None and k % 10 == 0:
+            rec.write(roof_ns + '/pantograph/base_motion', JointState(position=[_roof_z(k)], velocity=[0.0]), time_ns)
         for ns in namespaces:
             t, x, f, u, sx, su = series[ns]
             force = WrenchStamped()
@@ -331,3 +341,22 @@ def test_roof_motion_recorded_and_prescribed_over_the_window(tmp_path):
     md = (tmp_path / 'out' / 'report.md').read_text()
     assert '| pantograph | recorded: /pantograph/base_motion | ' in md
     assert f'| {1000 * prescribed["rms_m"]:.2f} | {1000 * prescribed["peak_m"]:.2f} |' in md
+
+
+def test_a_recorded_roof_motion_belongs_to_its_pantograph(tmp_path):
+    """With several pantographs the roof input is /<name>/pantograph/base_motion: the trailing one's is reported
+    for it (each sample holding the last message), the leading one has none."""
+    n = int(400 / SPEED / (DT_NS * 1e-9))
+    path = tmp_path / 'two.mcap'
+    series = _write(path, ['/leading', '/trailing'], n, roof_ns='/trailing')
+    report = build_report(path, out_dir=str(tmp_path / 'out'), plots=False)
+    leading, trailing = report['pantographs']
+    assert 'base_motion' not in leading
+    (roof,) = trailing['base_motion']
+    x = series['/trailing'][1]
+    held = np.array([_roof_z(k - k % 10) for k in range(n)])
+    inside = (x >= 252.0) & (x <= 378.0)
+    assert roof == {'source': 'recorded', 'topic': '/trailing/pantograph/base_motion', 'n_samples': int(inside.sum()),
+                    'rms_m': pytest.approx(math.sqrt(np.mean(held[inside] ** 2)), rel=1e-12),
+                    'peak_m': pytest.approx(np.abs(held[inside]).max(), rel=1e-12)}
+    assert '| trailing | recorded: /trailing/pantograph/base_motion |' in (tmp_path / 'out' / 'report.md').read_text()
