@@ -1,6 +1,7 @@
-"""Who publishes on an actuator topic: matched publishers, and those whose QoS cannot connect.
+"""Who publishes on an input topic (actuator commands, base motion): matched publishers, and those whose QoS
+cannot connect.
 
-The actuator subscriptions are served by the sim's own loop (step_loop.py), in a callback group no executor
+The input subscriptions are served by the sim's own loop (step_loop.py), in a callback group no executor
 runs, so rclpy's default QoS event handlers on them would never fire: a best-effort publisher would stay
 unconnected without a word. Here the subscription's events are handled in the node's default callback group
 (the executor the loop polls every 10 ms) instead:
@@ -23,16 +24,19 @@ NO_DEFAULT_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
 
 
 class ActuatorWatch:
-    """Watches one actuator subscription. `on_connected(index, connected)` is called when the number of
-    matched publishers goes from 0 to more (True) or back to 0 (False)."""
+    """Watches one input subscription (an actuator's by default; `who` publishes on it, `type_name` is its
+    message type, for the log). `on_connected(index, connected)` is called with the owner's `index` when the
+    number of matched publishers goes from 0 to more (True) or back to 0 (False)."""
 
-    def __init__(self, node, subscription, index: int, label: str,
-                 on_connected: Optional[Callable[[int, bool], None]] = None):
+    def __init__(self, node, subscription, index, label: str,
+                 on_connected: Optional[Callable[[object, bool], None]] = None, *, who: str = 'a controller',
+                 type_name: str = 'geometry_msgs/msg/WrenchStamped'):
         self._node = node
         self._sub = subscription
         self.index = index
         self.label = label
         self._on_connected = on_connected
+        self._who, self._type_name = who, type_name
         self.topic = subscription.topic_name
         self.matched: Optional[int] = None          # None: the middleware has no matched event
         self.incompatible_qos = 0
@@ -63,7 +67,7 @@ class ActuatorWatch:
         now = self.matched > 0
         log = self._node.get_logger()
         if now and not was:
-            log.info(f'{self.label}: a controller connected on {self.topic}')
+            log.info(f'{self.label}: {self._who} connected on {self.topic}')
         elif was and not now:
             log.warning(f'{self.label}: the last publisher on {self.topic} is gone')
         if now != was and self._on_connected is not None:
@@ -74,12 +78,12 @@ class ActuatorWatch:
         self.incompatible_policy = qos_policy_name_from_kind(status.last_policy_kind)
         self._node.get_logger().error(
             f'{self.label}: a publisher on {self.topic} offers an incompatible QoS ({self.incompatible_policy}): '
-            'none of its commands reach the sim. The topic needs reliable, volatile or transient-local '
+            'none of its messages reach the sim. The topic needs reliable, volatile or transient-local '
             '(docs/controllers.md, "Topics and QoS")')
 
     def _on_incompatible_type(self, status) -> None:
         self._node.get_logger().error(f'{self.label}: a publisher on {self.topic} has another message type: '
-                                      'none of its commands reach the sim (geometry_msgs/msg/WrenchStamped)')
+                                      f'none of its messages reach the sim ({self._type_name})')
 
     def diagnostics(self) -> dict:
         return {'publishers_connected': self.matched if self.matched is not None else

@@ -1,6 +1,8 @@
 """The roof state of one pantograph from `pantograph/base_motion` (sensor_msgs/JointState: position [z_b] m,
 velocity [z_b'] m/s): the actuator command's rules (actuator.py): the latest message held, a non-finite one
-rejected, stale after `timeout_s` of simulated time, and then the roof back to the model's motion (or rest).
+rejected, stale after `timeout_s` of simulated time, and then the roof back to the model's motion (or rest). The
+messages are taken at step boundaries as the commands are (command_intake.py), so one taken before step k acts
+in step k; in lockstep only the answer to the awaited state is held (lockstep.py, a BASE_MOTION input).
 
 Pure logic, no ROS: the sim node feeds BaseMotionInputs the messages and asks it, before every step, to give
 the core the held states."""
@@ -9,11 +11,14 @@ from __future__ import annotations
 import math
 from typing import Callable, Optional, Sequence
 
+from catenary_ros.nodes.lockstep import BASE_MOTION, LockstepInput
+
 
 class BaseMotionInput:
     def __init__(self, timeout_s: float):
         self.timeout_s = timeout_s        # 0 = never stale
         self.received = self.rejected = self.stale_events = 0
+        self.lockstep_ignored = 0         # lockstep: messages whose stamp is not the awaited one (not applied)
         self._state: Optional[tuple[float, float]] = None
         self._received_at_s = 0.0
         self._stale = False
@@ -49,6 +54,22 @@ class BaseMotionInputs:
         self.names = list(pantograph_names)
         self.inputs = [BaseMotionInput(timeout_s) for _ in self.names]
         self._warn = warn
+
+    def take(self, i: int, msg, sim_time_s: float, gate=None) -> bool:
+        """A message (command_intake.RoofState) taken for pantograph i before the step at `sim_time_s`. With a
+        lockstep gate only the awaited answer is held: False (counted, neither applied nor to be recorded) for
+        any other; True when it was handed on (held, or warned about and ignored)."""
+        if gate is not None and not gate.offer(LockstepInput(i, BASE_MOTION), msg.stamp_ns):
+            self.inputs[i].lockstep_ignored += 1
+            return False
+        self.receive(i, msg.position, msg.velocity, sim_time_s)
+        return True
+
+    def counters(self, i: int) -> dict:
+        """Pantograph i's counts, for /diagnostics."""
+        base = self.inputs[i]
+        return {'base_motion_received': base.received, 'base_motion_rejected_nonfinite': base.rejected,
+                'base_motion_stale_events': base.stale_events, 'base_motion_lockstep_ignored': base.lockstep_ignored}
 
     def receive(self, i: int, position: Sequence[float], velocity: Sequence[float], sim_time_s: float) -> bool:
         """A base_motion message for pantograph i; False for one without a position (ignored)."""

@@ -14,6 +14,8 @@ from typing import Any, Callable, Mapping, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
+from catenary_ros.nodes.lockstep import BASE_MOTION, LockstepInput
+
 HARDWARE_ID = 'catenary_ros_sim'
 
 
@@ -107,13 +109,16 @@ def rtf_overloaded(requested: float, achieved: Optional[float], tolerance: float
 class PantographParts:
     """What the status of one pantograph reads: its actuator input (actuator.py), the command boundary across
     resets (run_boundary.py), the watch of its actuator topic (actuator_watch.py) and its intake
-    (command_intake.py)."""
+    (command_intake.py); the roof inputs of the model (base_motion_input.BaseMotionInputs) and the watch of its
+    base-motion topic."""
     name: str
     actuator_topic: str
     actuator: Any
     boundary: Any
     watch: Any
     intake: Any
+    base_motion: Any = None
+    base_watch: Any = None
 
 
 class DiagnosticsBuilder:
@@ -200,8 +205,16 @@ class DiagnosticsBuilder:
         values['commands_from_before_reset'] = part.boundary.from_before_reset
         values.update(part.watch.diagnostics())
         problems = [part.watch.problem] if part.watch.problem else []
-        if gate is not None and i in gate.given_up:
+        if part.base_motion is not None:
+            values.update(part.base_motion.counters(i))
+        if part.base_watch is not None:
+            values['base_motion_publishers_connected'] = part.base_watch.diagnostics()['publishers_connected']
+            if part.base_watch.problem:
+                problems.append(f'base_motion: {part.base_watch.problem}')
+        if gate is not None and LockstepInput(i) in gate.given_up:
             problems.append('lockstep: controller given up on (no awaited answer)')
+        if gate is not None and LockstepInput(i, BASE_MOTION) in gate.given_up:
+            problems.append('lockstep: vehicle model given up on (no awaited answer)')
         dropped = part.intake.dropped
         values['commands_dropped'] = dropped
         drops_recent = dropped - self._drops_reported[i]

@@ -40,11 +40,11 @@ from catenary_ros.nodes._rclpy_adapter import rcl_error
 from catenary_ros.nodes.actuator import REJECTED, ActuatorInput
 from catenary_ros.nodes.actuator_watch import NO_DEFAULT_EVENTS, ActuatorWatch
 from catenary_ros.nodes.base_motion_input import BaseMotionInputs
-from catenary_ros.nodes.command_intake import ACTUATOR_QUEUE_DEPTH, CommandIntake
+from catenary_ros.nodes.command_intake import ACTUATOR_QUEUE_DEPTH, CommandIntake, decode_joint_state
 from catenary_ros.nodes.core_log import RosLogHandler
 from catenary_ros.nodes.fast_cdr import ClockCdr, SampleCdr
 from catenary_ros.nodes.heap import limit_heap_fragmentation, peak_rss_mb
-from catenary_ros.nodes.lockstep import LockstepGate, LockstepRun
+from catenary_ros.nodes.lockstep import BASE_MOTION, LockstepGate, LockstepInput, LockstepRun, connected_inputs
 from catenary_ros.nodes.loop_stats import LoopStats
 from catenary_ros.nodes.pacing import Pacer, RtfMeter
 from catenary_ros.nodes.parameter_changes import (
@@ -148,6 +148,7 @@ class SimNode(Node):
         self._dropper_pub = None        # catenary/dropper_forces, made once a model asks for it
         self._base_motion: Optional[BaseMotionInputs] = None   # pantograph/base_motion of each pantograph
         self._base_subs: list = []
+        self._base_watches: list[ActuatorWatch] = []     # per pantograph: publishers of its base_motion topic
         self._base_live = False         # a roof state has been received in this run (else no per-step cost)
         self._dropper_forces_on = False
         self._clock_cdr = ClockCdr()
@@ -274,16 +275,25 @@ class SimNode(Node):
         for pubs in self._pubs:
             for pub in pubs.values():
                 self.destroy_publisher(pub)
-        for watch in self._watches:
+        for watch in self._watches + self._base_watches:
             watch.close()
         for sub in self._subs + self._base_subs:
             self.destroy_subscription(sub)
         names = self.sim.pantograph_names
+        # base motion: taken by the loop at step boundaries as the commands are, watched as they are
         self._base_motion = BaseMotionInputs(names, self.params.actuator_timeout_s, self._warn)
         self._base_subs = [self.create_subscription(JointState, msgs.pantograph_namespace(names, i) + msgs.BASE_MOTION,
-                                                    lambda msg, i=i: self._on_base_motion(i, msg),
-                                                    msgs.qos(msgs.SLOW_QOS_DEPTH))
+                                                    taken_by_the_loop, msgs.qos(ACTUATOR_QUEUE_DEPTH),
+                                                    callback_group=self._command_group,
+                                                    event_callbacks=NO_DEFAULT_EVENTS)
                            for i in range(len(names))]
+        self._base_topics = [sub.topic_name for sub in self._base_subs]
+        self._base_watches = [ActuatorWatch(self, sub, LockstepInput(i, BASE_MOTION), names[i],
+                                            on_connected=self._on_controller_connected, who='a vehicle model',
+                                            type_name='sensor_msgs/msg/JointState')
+                              for i, sub in enumerate(self._base_subs)]
+        self._base_intakes = [CommandIntake(rest_s=self.params.tick_period_s, decode=decode_joint_state)
+                              for _ in names]
         self._pubs, self._subs, self._actuators, self._actuator_topics = [], [], [], []
         self._watches, self._boundaries = [], []
         self._intakes = [CommandIntake(rest_s=self.params.tick_period_s) for _ in names]
@@ -305,7 +315,9 @@ class SimNode(Node):
         self._diagnostics.new_inputs(len(names))
         self._diagnosed_pantographs = [
             diag.PantographParts(name, self._actuator_topics[i], self._actuators[i], self._boundaries[i],
-                                 self._watches[i], self._intakes[i]) for i, name in enumerate(names)]
+                                 self._watches[i], self._intakes[i], self._base_motion, self._base_watches[i])
+            for i, name in enumerate(names)]
+        self._loop_subs = self._subs + self._base_subs
         # the recorder's layouts of a fast step (see _publish_fast), without and with /clock
         fast_names = tuple(pubs[topic][1] for pubs in self._pub_topics for topic in msgs.FAST_TOPIC_TYPES)
         self._fast_record_topics = (fast_names, (self._clock_topic,) + fast_names)
@@ -327,6 +339,7 @@ class SimNode(Node):
         for pubs in self._pubs:
             channels += [(pub.topic_name, msgs.FAST_TOPIC_TYPES[topic], fast) for topic, pub in pubs.items()]
         channels += [(topic, WrenchStamped, msgs.qos(ACTUATOR_QUEUE_DEPTH)) for topic in self._actuator_topics]
+        channels += [(topic, JointState, msgs.qos(ACTUATOR_QUEUE_DEPTH)) for topic in self._base_topics]
         return channels
 
     def _start_recording(self) -> None:
@@ -360,17 +373,23 @@ class SimNode(Node):
 
     @property
     def loop_subscriptions(self) -> list:
-        return self._subs
+        return self._loop_subs
 
     def take_messages(self) -> bool:
-        """The commands waiting on the actuator subscriptions, in arrival order per pantograph, a bounded number
-        at a time (command_intake.py); True if more were waiting (a flood: the loop takes more at its next tick)."""
+        """The commands and roof states waiting on the input subscriptions, in arrival order per pantograph, a
+        bounded number at a time (command_intake.py); True if more were waiting (a flood: the loop takes more at
+        its next tick)."""
         flooded, now = False, self._now_s()
         for i, sub in enumerate(self._subs):
             commands, more = self._intakes[i].take(sub, now)
             flooded |= more
             for cmd in commands:
                 self._on_command(i, cmd)
+        for i, sub in enumerate(self._base_subs):
+            states, more = self._base_intakes[i].take(sub, now)
+            flooded |= more
+            for state in states:
+                self._on_base_motion(i, state)
         return flooded
 
     def on_tick(self, until_next_s: Optional[float] = None) -> None:
@@ -464,10 +483,16 @@ class SimNode(Node):
         if control and not force_publish:
             self._lockstep_run.begin_wait(t_ns, self._now_s(), self._controlled())
 
-    def _on_base_motion(self, i: int, msg) -> None:
-        """A roof state for pantograph i (executor thread): held for the steps (base_motion_input.py)."""
-        if self._base_motion.receive(i, msg.position, msg.velocity, self.sim.time_s):
-            self._base_live = True
+    def _on_base_motion(self, i: int, state) -> None:
+        """A roof state (command_intake.RoofState) for pantograph i, taken before a step: held for the steps
+        (base_motion_input.py) and recorded as a command is; in lockstep only the awaited answer."""
+        if not self._base_motion.take(i, state, self.sim.time_s, self._gate):
+            return
+        self._base_live = True
+        if self._recording is not None and self._recording.active:
+            self._recording.write(self._base_topics[i], state.data, msgs.sim_time_ns(self.sim.time_s), state.stamp_ns)
+        if self._gate is not None and self._lockstep_run.answered(self._now_s()) and not self._stepping:
+            self._advance(self._now_s())
 
     def _publish_fast(self, res, t_ns: int, keep: bool = False) -> None:
         # Fast path: every message is serialized once, into a template (fast_cdr.py), and the same CDR bytes
@@ -586,9 +611,10 @@ class SimNode(Node):
     # ==========================================================================================================
     # lockstep
     # ==========================================================================================================
-    def _controlled(self) -> list[int]:
-        """Pantographs whose actuator input has a controller (a matched publisher) right now."""
-        return [i for i, watch in enumerate(self._watches) if watch.connected]
+    def _controlled(self) -> list[LockstepInput]:
+        """The inputs with a publisher (matched) right now: actuators with a controller, roofs with a vehicle
+        model."""
+        return connected_inputs([w.connected for w in self._watches], [w.connected for w in self._base_watches])
 
     def _on_controller_connected(self, i: int, connected: bool) -> None:
         """The graph changed (actuator_watch.py): the last controller of pantograph i left, or one came."""
@@ -601,9 +627,11 @@ class SimNode(Node):
 
     def _check_lockstep_start(self, now: float) -> bool:
         """Before the first step: wait until a controller is connected both ways (or the start timeout)."""
-        ready = [i for i in self._controlled() if self._pubs[i][msgs.CONTACT_FORCE].get_subscription_count() > 0]
-        if not self._lockstep_run.ready_to_start(now, ready, len(ready) == len(self._pubs),
-                                                 self.params.lockstep_start_timeout_s, self._actuator_topics):
+        ready = [i for i in self._controlled()
+                 if self._pubs[i.pantograph][msgs.CONTACT_FORCE].get_subscription_count() > 0]
+        if not self._lockstep_run.ready_to_start(now, ready, len({i.pantograph for i in ready}) == len(self._pubs),
+                                                 self.params.lockstep_start_timeout_s,
+                                                 self._actuator_topics + self._base_topics):
             return False
         self._pacer.restart(now)
         self._rtf.start(now)
@@ -788,7 +816,7 @@ class SimNode(Node):
     def destroy_node(self) -> None:
         # The QoS event handlers hold the subscriptions' handles and so the node's: without closing them first,
         # rcl keeps the node and its /rosout publisher, and what close() logs after a signal fails to publish.
-        for watch in self._watches:
+        for watch in self._watches + self._base_watches:
             watch.close()
         super().destroy_node()
 
