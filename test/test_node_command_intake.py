@@ -1,4 +1,5 @@
-"""The bounded command intake (nodes/command_intake.py): fields read from CDR as rclpy writes them, the bound."""
+"""The bounded intake (nodes/command_intake.py): fields read from CDR as rclpy writes them (commands, roof
+states), the bound."""
 
 import pytest
 
@@ -6,8 +7,9 @@ pytest.importorskip('rclpy')
 
 from geometry_msgs.msg import WrenchStamped  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
 
-from catenary_ros.nodes.command_intake import CommandIntake, decode_wrench_stamped  # noqa: E402
+from catenary_ros.nodes.command_intake import CommandIntake, decode_joint_state, decode_wrench_stamped  # noqa: E402
 
 
 def _command(force_n: float, sec: int = 0, nanosec: int = 0, frame: str = '') -> WrenchStamped:
@@ -33,12 +35,42 @@ def test_bytes_that_are_not_cdr_are_refused_without_a_type_to_deserialize_them()
         decode_wrench_stamped(b'\x00\x07\x00\x00' + bytes(60))
 
 
+def _roof(frame: str, names, position, velocity, sec: int = 0) -> JointState:
+    msg = JointState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id = sec, 999_999_999, frame
+    msg.name, msg.position, msg.velocity, msg.effort = list(names), list(position), list(velocity), [3.0, 4.0]
+    return msg
+
+
+@pytest.mark.parametrize('frame', ['', 'a', 'abc', 'roof'])
+@pytest.mark.parametrize('names', [[], ['base'], ['a', 'bb', 'ccc'], ['x' * 13]])
+@pytest.mark.parametrize('position', [[], [0.0125], [-1e-3, 2.0, 3.0], [float('nan')]])
+@pytest.mark.parametrize('velocity', [[], [0.5], [-2.5, 1.0]])
+def test_stamp_position_and_velocity_are_read_from_the_bytes_rclpy_serializes(frame, names, position, velocity):
+    data = serialize_message(_roof(frame, names, position, velocity, sec=1_234_567))
+    state = decode_joint_state(data)     # no type given: read from the bytes, never deserialized
+    assert state.stamp_ns == 1_234_567 * 1_000_000_000 + 999_999_999
+    assert str(state.position) == str(tuple(position[:1])) and state.velocity == tuple(velocity[:1])
+    assert state.data is data
+
+
+def test_a_joint_state_cut_short_is_deserialized_or_refused():
+    data = serialize_message(_roof('', ['base'], [0.5], [0.1]))
+    with pytest.raises(ValueError):
+        decode_joint_state(data[:20])
+    with pytest.raises(ValueError):
+        decode_joint_state(b'\x00\x07\x00\x00' + bytes(60))
+
+
 class FakeSubscription:
     """What the intake uses of an rclpy Subscription: msg_type and handle.take_message(type, raw)."""
     msg_type = WrenchStamped
 
-    def __init__(self, forces):
-        self.queue = [serialize_message(_command(f)) for f in forces]
+    def __init__(self, forces, messages=None):
+        self.queue = [serialize_message(_command(f)) for f in forces] if messages is None else \
+            [serialize_message(m) for m in messages]
+        if messages:
+            self.msg_type = type(messages[0])
         self.handle = self
         self.raw_takes = []
 
@@ -76,3 +108,12 @@ def test_a_flood_takes_one_batch_uses_its_newest_and_counts_the_rest_as_dropped(
     commands, more = intake.take(sub, 0.004)
     assert [c.force_n for c in commands] == [20.0, 21.0, 22.0, 23.0, 24.0] and not more
     assert intake.dropped == 18
+
+
+def test_the_same_intake_takes_roof_states_with_their_decoder():
+    sub = FakeSubscription([], [_roof('', ['base'], [k / 8], [0.1]) for k in range(12)])
+    intake = CommandIntake(limit=10, rest_s=0.002, decode=decode_joint_state)
+    states, more = intake.take(sub, 0.0)
+    assert [s.position for s in states] == [(9 / 8,)] and more and intake.dropped == 9     # a flood: the newest
+    states, more = intake.take(sub, 0.002)
+    assert [s.position for s in states] == [(10 / 8,), (11 / 8,)] and not more

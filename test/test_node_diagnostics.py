@@ -7,8 +7,9 @@ pytest.importorskip('diagnostic_msgs')
 from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
 
 from catenary_ros.nodes.actuator import ActuatorInput  # noqa: E402
+from catenary_ros.nodes.base_motion_input import BaseMotionInputs  # noqa: E402
 from catenary_ros.nodes.diagnostics import DiagnosticsBuilder, PantographParts  # noqa: E402
-from catenary_ros.nodes.lockstep import LockstepGate  # noqa: E402
+from catenary_ros.nodes.lockstep import BASE_MOTION, LockstepGate, LockstepInput  # noqa: E402
 from catenary_ros.nodes.loop_stats import LoopStats  # noqa: E402
 from catenary_ros.nodes.pacing import Pacer, RtfMeter  # noqa: E402
 from catenary_ros.nodes.run_boundary import RunBoundary  # noqa: E402
@@ -84,6 +85,31 @@ def test_new_inputs_and_new_schedule_start_the_counts_again():
     _build(builder, parts, None, pacer)
     builder.new_inputs(1)
     assert '2 command(s) dropped' in _build(builder, parts, None, pacer).status[1].message
+
+
+def test_a_controller_or_a_vehicle_model_given_up_on_warns_and_the_roof_counts_are_shown():
+    builder = DiagnosticsBuilder('sim', lambda key, text: None)
+    builder.new_inputs(1)
+    roofs = BaseMotionInputs(['p0'], 0.1, lambda key, text: None)
+    roofs.receive(0, [0.01], [0.2], 0.0)
+    parts = [PantographParts('p0', '/p0/actuator', ActuatorInput(0.1, 300.0), RunBoundary(), Watch(), Intake(),
+                             roofs, Watch())]
+    gate, pacer = LockstepGate(1, 0.5, missed_limit=1), Pacer(1e-4, 1.0, 0.002)
+    status = _build(builder, parts, gate, pacer).status[1]
+    assert status.level == DiagnosticStatus.OK
+    values = _values(status)
+    assert values['base_motion_received'] == '1' and values['base_motion_lockstep_ignored'] == '0'
+    assert values['base_motion_publishers_connected'] == '1'
+    gate.begin(1, 0.0, [LockstepInput(0, BASE_MOTION)])
+    gate.timed_out(1.0)                       # one miss is the limit here: the vehicle model is given up on
+    status = _build(builder, parts, gate, pacer).status[1]
+    assert status.level == DiagnosticStatus.WARN
+    assert status.message == 'lockstep: vehicle model given up on (no awaited answer)'
+    gate.begin(2, 2.0, [0])
+    gate.timed_out(3.0)
+    assert _build(builder, parts, gate, pacer).status[1].message == (
+        'lockstep: controller given up on (no awaited answer); lockstep: vehicle model given up on (no awaited '
+        'answer)')
 
 
 def test_pass_summary_has_a_line_per_pantograph_and_one_for_the_pass():
