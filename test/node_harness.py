@@ -87,8 +87,12 @@ class Probe:
     def collect(self, topic: str, msg_type, depth: int = 1000) -> list:
         """Subscribe; returns the list the received messages are appended to (in arrival order)."""
         received: list = []
-        self.node.create_subscription(msg_type, topic, received.append, self.qos(depth))
+        self.subscribe(topic, msg_type, received.append, depth)
         return received
+
+    def subscribe(self, topic: str, msg_type, callback: Callable[[Any], None], depth: int = 1000):
+        """`callback(message)` on the probe's executor thread for each message received."""
+        return self.node.create_subscription(msg_type, topic, callback, self.qos(depth))
 
     def publisher(self, topic: str, msg_type, depth: int = 100):
         return self.node.create_publisher(msg_type, topic, self.qos(depth))
