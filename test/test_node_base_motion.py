@@ -72,13 +72,12 @@ def test_a_roof_state_is_recorded_and_acts_from_the_next_step(probe, wait_until,
     """In-process node, paused and stepped by hand: a roof state taken after step k (at t_k) is in the MCAP with
     log time t_k and its stamp as publish time, and the state of step k + 1 is the core's with that roof state
     set before the step (bit for bit), not the one without."""
-    from mcap.reader import make_reader
     from rclpy.parameter import Parameter
-    from rclpy.serialization import deserialize_message
     from std_srvs.srv import SetBool, Trigger
 
     from catenary_ros.core.simulation import make_simulation
     from catenary_ros.nodes import sim_node
+    from catenary_ros.recording.loader import load_recording
 
     cfg = short_line_config(tmp_path, n_spans=3)
     context = rclpy.Context()
@@ -117,15 +116,10 @@ def test_a_roof_state_is_recorded_and_acts_from_the_next_step(probe, wait_until,
     finally:
         rclpy.try_shutdown(context=context)
     (path,) = (tmp_path / 'rec').glob('*.mcap')
-    with path.open('rb') as f:
-        reader = make_reader(f)
-        channels = {c.topic: reader.get_summary().schemas[c.schema_id].name
-                    for c in reader.get_summary().channels.values()}
-        recorded = [(m.log_time, m.publish_time, deserialize_message(m.data, JointState))
-                    for _, c, m in reader.iter_messages(topics=[BASE_MOTION])]
-    assert channels[BASE_MOTION] == 'sensor_msgs/msg/JointState'
-    assert [(log, pub, list(msg.position), list(msg.velocity)) for log, pub, msg in recorded] == [
-        (taken_at_ns, 4_000_000, [0.01], [0.3])]
+    roofs = load_recording(path).topics[BASE_MOTION]      # (what `catenary report` and replay read)
+    assert roofs.type_name == 'sensor_msgs/msg/JointState'
+    assert list(roofs.log_time_ns) == [taken_at_ns] and list(roofs.publish_time_ns) == [4_000_000]
+    assert roofs.fields['position'].tolist() == [[0.01]] and roofs.fields['velocity'].tolist() == [[0.3]]
 
 
 # -------------------------------------------------------------------------------------------- lockstep
