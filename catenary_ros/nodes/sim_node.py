@@ -616,8 +616,9 @@ class SimNode(Node):
         model."""
         return connected_inputs([w.connected for w in self._watches], [w.connected for w in self._base_watches])
 
-    def _on_controller_connected(self, i: int, connected: bool) -> None:
-        """The graph changed (actuator_watch.py): the last controller of pantograph i left, or one came."""
+    def _on_controller_connected(self, i, connected: bool) -> None:
+        """The graph changed (actuator_watch.py): the last publisher on input i (pantograph i's actuator, or a
+        LockstepInput) left, or one came."""
         if self._lockstep_run is not None:
             self._lockstep_run.controller_changed(i, connected, self._now_s(), self.sim.time_s)
 
