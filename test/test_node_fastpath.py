@@ -260,28 +260,27 @@ def test_a_command_runs_the_steps_already_due_instead_of_waiting_for_the_tick(mo
     from rclpy.parameter import Parameter
     from rclpy.serialization import serialize_message
 
-    from catenary_ros.nodes import sim_node
+    from catenary_ros.nodes import sim_node, stepper
     from catenary_ros.nodes.command_intake import decode_wrench_stamped
 
-    monkeypatch.setattr(sim_node, 'TICK_BUDGET_S', 60.0)   # (the budget is against the real clock)
+    monkeypatch.setattr(stepper, 'TICK_BUDGET_S', 60.0)   # (the budget is against the real clock)
     context = rclpy.Context()
     rclpy.init(context=context)
     try:
-        node = sim_node.SimNode(context=context, parameter_overrides=[
+        now = [time.monotonic()]
+        node = sim_node.SimNode(clock=lambda: now[0], context=context, parameter_overrides=[
             Parameter('run_mode', value='continuous'), Parameter('real_time_factor', value=1.0),
             Parameter('tick_period_s', value=0.1), Parameter('record', value=False)])
-        now = [time.monotonic()]
-        node._now_s = lambda: now[0]
         node.on_tick()                                      # the first tick anchors the schedule
         assert node.sim.step_index == 1                     # and runs the step whose period begins there
         command = WrenchStamped()
         command.wrench.force.z = 40.0
         now[0] += 0.0005                                    # the next step's period has not begun
-        node._on_command(0, decode_wrench_stamped(serialize_message(command)))
+        node.inputs.on_command(0, decode_wrench_stamped(serialize_message(command)))
         assert node.sim.step_index == 1
         now[0] += 0.0101                                    # 10 more due, the next tick ~90 ms away
         command.wrench.force.z = 45.0
-        node._on_command(0, decode_wrench_stamped(serialize_message(command)))
+        node.inputs.on_command(0, decode_wrench_stamped(serialize_message(command)))
         assert node.sim.step_index == 11
         assert node.sim.last_result.pantographs[0].actuator_force_n == 45.0
         node.destroy_node()
