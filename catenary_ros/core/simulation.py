@@ -1,8 +1,9 @@
-"""The coupled catenary-pantograph time stepper: the pantographs, the train's
-travel, the contact points, the step's constraint solve (constraints.py, the one
-solver of every path) and the output; the catenary's response is a part it is
-given (direct.py: banded solves; modal.py: modal coordinates), chosen by the
-config's ``numerics.method`` in ``make_simulation``.
+"""The coupled catenary-pantograph time stepper: the train's travel, the contact
+points, the step's constraint solve (constraints.py, the one solver of every
+path) and the output; the catenary's response is a part it is given (direct.py:
+banded solves; modal.py: modal coordinates), chosen by the config's
+``numerics.method`` in ``make_simulation``, and so are the pantographs' step and
+loads (pantograph_dynamics.py).
 
 One step: the catenary and the pantographs are predicted with the known loads,
 the contact points found, the contact forces and slack-dropper corrections
@@ -19,12 +20,11 @@ import math
 
 import numpy as np
 
-from .base_motion import HeldBaseMotion
 from .config import KMH, ModelConfig, override_step_and_mesh
 from .direct import DirectCatenary
 from .integrator import Integrator
 from .modal import ModalCatenary
-from .pantograph import PantographSystem
+from .pantograph_dynamics import PantographDynamics
 from .results import PantographSample, StepHistory, StepResult, WireProfile
 from .statistics import ContactStatistics, RunningContactStatistics, contact_statistics
 
@@ -58,27 +58,6 @@ def make_simulation(cfg: ModelConfig, speed_kmh: float | None = None, time_step_
         catenary = DirectCatenary(cfg, integrator, element_length_m, fast, prescribed_force_n)
     return Simulation(cfg, catenary, speed_kmh=speed_kmh, continuous=continuous, end=end,
                       history_capacity=history_capacity)
-
-
-def pantograph_step_map(p: PantographSystem, it: Integrator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The pantographs' step as a linear map on s = (y, y', y''): s[n+1] = Phi s[n] + B1 f[n+1] + B0 f[n];
-    (Phi, B1, B0)."""
-    n = p.n
-    a_inv = np.linalg.inv(it.effective(p.M, p.C, p.K))
-    af = it.alpha_f
-
-    def step(s, f1, f0):
-        y, yv, ya = s[:n], s[n:2 * n], s[2 * n:]
-        z, w = it.history_terms(y, yv, ya)
-        y1 = a_inv @ ((1.0 - af) * f1 + af * f0 + p.M @ z + p.C @ w - af * (p.K @ y))
-        v1, a1 = it.advance(y, yv, ya, y1)
-        return np.concatenate([y1, v1, a1])
-
-    eye, zero3, zero = np.eye(3 * n), np.zeros(3 * n), np.zeros(n)
-    phi = np.array([step(eye[i], zero, zero) for i in range(3 * n)]).T
-    b1 = np.array([step(zero3, np.eye(n)[i], zero) for i in range(n)]).T
-    b0 = np.array([step(zero3, zero, np.eye(n)[i]) for i in range(n)]).T
-    return phi, b1, b0
 
 
 class PassRecord:
@@ -137,8 +116,6 @@ class Simulation:
     the line) or 'window' (when the last one has passed the analysed spans). The prescribed force (the
     moving-load analysis) replaces the pantographs' contact law by a constant moving force.
     """
-    #: the current actuator forces as floats, one per pantograph (None: none yet)
-    _actuator_list: list | None = None
 
     def __init__(self, cfg: ModelConfig, catenary, speed_kmh: float | None = None, continuous: bool = False,
                  end: str = "line", history_capacity: int | None = None):
@@ -162,15 +139,10 @@ class Simulation:
         if continuous and self._offsets.max() > 0.4 * cfg.line.length_m:
             raise ValueError(f"continuous mode needs the whole train on the line: pantograph spacing "
                              f"{self._offsets.max():g} m is more than 40 % of the {cfg.line.length_m:g} m line")
-        self.panto = PantographSystem(cfg.pantographs)
-        self._mass_ranges = [(int(b), int(t) + 1) for b, t in zip(self.panto.bottom, self.panto.top)]
-        self._build_pantograph_map()
-        self._contact_diag = (1.0 / cfg.contact_stiffness_n_m - self._head_compliance).tolist()
-        #: (pantograph, frame index, roof spring, roof damper, motion) of every pantograph on a moving roof
-        self._base_motion = [(k, int(b), p.masses[0].stiffness_n_m, p.masses[0].damping_ns_m, p.base_motion)
-                             for k, (p, b) in enumerate(zip(cfg.pantographs, self.panto.bottom))
-                             if p.base_motion is not None] or None
-        self._held_base: dict = {}   # pantograph -> HeldBaseMotion (set_base_state)
+        self._pantographs = pantographs = PantographDynamics(cfg.pantographs, self.integrator, self._offset_list)
+        self.panto = pantographs.system
+        self._mass_ranges = pantographs.mass_ranges
+        self._contact_diag = (1.0 / cfg.contact_stiffness_n_m - pantographs.head_compliance).tolist()
 
         self.window_m = cfg.analysis.window_m
         if history_capacity is None:
@@ -191,14 +163,6 @@ class Simulation:
         """The catenary's dynamic displacement on the free DOFs."""
         return self.catenary.u
 
-    # ------------------------------------------------------------------ setup
-    def _build_pantograph_map(self) -> None:
-        self._phi, self._b1, self._b0 = pantograph_step_map(self.panto, self.integrator)
-        self._b1_top = self._b1[:, self.panto.top]
-        self._panto_map = np.hstack([self._phi, self._b1, self._b0])  # fast path: one product
-        # head height response to its own unit contact force (pushes the head down)
-        self._head_compliance = -self._b1[self.panto.top, self.panto.top]
-
     # ------------------------------------------------------------------ control
     @property
     def n_pantographs(self) -> int:
@@ -214,8 +178,7 @@ class Simulation:
         warnings = self.cfg.validate_speed(speed_kmh)
         self.speed_kmh = float(speed_kmh)
         self.speed_mps = self.speed_kmh * KMH
-        self._constant_forces = self.panto.constant_forces(self.speed_kmh)
-        self._known_forces = None  # (the aerodynamic uplift changed)
+        self._pantographs.set_speed(self.speed_kmh, self.speed_mps)
         return warnings
 
     def reset(self) -> None:
@@ -228,7 +191,7 @@ class Simulation:
         # whole train starts on the line).
         self._travel_m = self.cfg.simulation.start_position_m + (float(self._offsets.max()) if self.continuous else 0.0)
         # (the contact elements stay: they belong to the mesh and the step, not to the pass)
-        self._set_actuator(0.0)
+        self._pantographs.set_actuator(0.0)
         self._contacts = self.catenary.contact_points(self._mesh_positions().tolist())
         self._static_start()
         self._record = PassRecord(self.n_pantographs, self._history_capacity, self.dt, self.window_m,
@@ -249,9 +212,7 @@ class Simulation:
         kc = self.cfg.contact_stiffness_n_m
         compliance = self.catenary.static_compliance(contacts)
         kp_inv = np.linalg.inv(p.K)
-        forces = self._constant_forces
-        if self._base_motion is not None:  # the roofs at their start heights (their springs' share)
-            forces = forces + self._base_forces(0.0, self._travel_m, springs_only=True)
+        forces = self._pantographs.static_forces(self._travel_m)   # (the roofs at their start heights)
         z0 = np.array([c.static_height if c.on_line else 0.0 for c in contacts])
         if self.prescribed_force_n is not None:
             contact = self.prescribed_force_n * on.astype(float)
@@ -263,14 +224,12 @@ class Simulation:
                                  "(static uplift too small)")
         self.catenary.start(contacts, contact)
         self._contact_force = contact.copy()
-        self._panto_state = np.concatenate([p.static_heights(forces, contact), np.zeros(2 * p.n)])
-        self._panto_forces = forces.copy()
-        self._panto_forces[p.top] -= contact
+        self._pantographs.start(forces, contact)
 
     # ------------------------------------------------------------------ stepping
     def step(self, actuator_forces_n=0.0) -> StepResult:
         """Advance one time step with the given actuator force(s) on the frame(s)."""
-        self._set_actuator(actuator_forces_n)
+        self._pantographs.set_actuator(actuator_forces_n)
         x = self._advance()
         self.step_index += 1
         self.time_s = self.step_index * self.dt
@@ -285,12 +244,13 @@ class Simulation:
 
     def _advance(self) -> list[float]:
         """One step of the catenary, the pantographs and the constraints; the new mesh x of each pantograph."""
-        catenary, solver = self.catenary, self._solver
+        catenary, solver, pantographs = self.catenary, self._solver, self._pantographs
         catenary.predict()
-        if self._base_motion is None:
-            s_free, f_known = self._pantograph_predictor_fast() if self.fast else self._pantograph_predictor()
+        if pantographs.base_motion is None:
+            s_free, f_known = pantographs.predict_fast() if self.fast else pantographs.predict()
         else:
-            s_free, f_known = self._pantograph_predictor_moving_base()
+            s_free, f_known = pantographs.predict_moving_base(self.time_s + self.dt,
+                                                              self._travel_m + self.speed_mps * self.dt, self.fast)
         x = self._advance_position()
         self._contacts = contacts = catenary.contact_points(x, self._contacts)
         heads = [s_free.item(t - 1) for _, t in self._mass_ranges]
@@ -299,90 +259,14 @@ class Simulation:
                                                               catenary.slack_set)
         self.active_set_failures += not converged
         catenary.advance(contacts, terms, force, s, slack, elongation)
-        self._panto_state = s_free - self._b1_top.dot(force)
-        for (_, t), f in zip(self._mass_ranges, force.tolist()):
-            f_known[t - 1] -= f
-        self._panto_forces = f_known
+        pantographs.advance(s_free, f_known, force)
         self._contact_force = force
         return x
-
-    def _set_actuator(self, actuator_forces_n) -> None:
-        """The step's actuator force on every pantograph (validated; the old one is kept on error). The same
-        numbers as the step before, as one number or as a list or tuple (what the sim node passes every step),
-        keep _actuator_list and the fast path's _known_forces as they are: ~8 us of a step otherwise. Anything
-        else replaces _actuator_list and clears _known_forces (made again by _pantograph_predictor_fast)."""
-        if isinstance(actuator_forces_n, (float, int)):
-            same = [actuator_forces_n] * len(self._offset_list) == self._actuator_list
-        else:
-            same = isinstance(actuator_forces_n, (list, tuple)) and list(actuator_forces_n) == self._actuator_list
-        if same:  # (the stored forces are finite, and a NaN never equals a number)
-            return
-        act = np.array(np.broadcast_to(np.asarray(actuator_forces_n, dtype=float), (self.n_pantographs,)))
-        if not np.all(np.isfinite(act)):
-            raise ValueError("actuator forces must be finite")
-        self._actuator_list, self._known_forces = act.tolist(), None
-
-    def _pantograph_predictor(self) -> tuple[np.ndarray, np.ndarray]:
-        """The pantographs' state at t[n+1] without the new contact forces, and
-        the known forces on them (plain path: the reference of the one below)."""
-        p = self.panto
-        f_known = self._constant_forces.copy()
-        f_known[p.bottom] += self._actuator_list
-        s_free = self._phi @ self._panto_state + self._b1 @ f_known + self._b0 @ self._panto_forces
-        return s_free, f_known
-
-    def _pantograph_predictor_fast(self) -> tuple[np.ndarray, np.ndarray]:
-        """_pantograph_predictor() as one product with [Phi B1 B0]."""
-        if self._known_forces is None:  # (cleared by a new actuator command or speed)
-            known = self._constant_forces.copy()
-            for (b, _), a in zip(self._mass_ranges, self._actuator_list):
-                known[b] += a
-            self._known_forces = known
-        f_known = self._known_forces.copy()
-        return self._panto_map.dot(np.concatenate((self._panto_state, f_known, self._panto_forces))), f_known
 
     def set_base_state(self, pantograph: int, z_m: float | None, z_dot_mps: float = 0.0) -> None:
         """Drive pantograph ``pantograph``'s roof from outside: z_b [m] and z_b' [m/s] from the next step on, held
         until changed (in place of its model's base_motion); ``z_m`` None: back to the model's motion (or rest)."""
-        z_m = None if z_m is None else float(z_m)
-        z_dot_mps = float(z_dot_mps)
-        if z_m is not None and not (math.isfinite(z_m) and math.isfinite(z_dot_mps)):
-            raise ValueError("base state must be finite")
-        if z_m is None:
-            if pantograph not in self._held_base:
-                return
-            self._held_base.pop(pantograph)
-        elif pantograph in self._held_base:
-            held = self._held_base[pantograph]
-            held.z_m, held.z_dot_mps = z_m, z_dot_mps
-            return
-        else:
-            self._held_base[pantograph] = HeldBaseMotion(z_m, z_dot_mps)
-        frames = []
-        for k, (p, b) in enumerate(zip(self.cfg.pantographs, self.panto.bottom)):
-            motion = self._held_base.get(k, p.base_motion)
-            if motion is not None:
-                frames.append((k, int(b), p.masses[0].stiffness_n_m, p.masses[0].damping_ns_m, motion))
-        self._base_motion = frames or None
-
-    def _base_forces(self, time_s: float, travel_m: float, springs_only: bool = False) -> np.ndarray:
-        """The roof's force on every frame, k z_b + c z_b' (base_motion.py), at a time and train travel."""
-        f = np.zeros(self.panto.n)
-        for k, frame, spring, damper, motion in self._base_motion:
-            z, zd = motion.at(time_s, travel_m - self._offset_list[k], self.speed_mps)
-            f[frame] += spring * z + (0.0 if springs_only else damper * zd)
-        return f
-
-    def _pantograph_predictor_moving_base(self) -> tuple[np.ndarray, np.ndarray]:
-        """_pantograph_predictor() with the roofs' forces at t[n+1] among the known ones."""
-        p = self.panto
-        f_known = self._constant_forces.copy()
-        f_known[p.bottom] += self._actuator_list
-        f_known += self._base_forces(self.time_s + self.dt, self._travel_m + self.speed_mps * self.dt)
-        if self.fast:  # (the same products as the path without base motion, so a zero motion is bit for bit)
-            return self._panto_map.dot(np.concatenate((self._panto_state, f_known, self._panto_forces))), f_known
-        s_free = self._phi @ self._panto_state + self._b1 @ f_known + self._b0 @ self._panto_forces
-        return s_free, f_known
+        self._pantographs.set_base_state(pantograph, z_m, z_dot_mps)
 
     def _advance_position(self) -> list[float]:
         self._travel_m += self.speed_mps * self.dt
@@ -391,12 +275,13 @@ class Simulation:
     # ------------------------------------------------------------------ output
     def _result(self, x: list[float]) -> StepResult:
         span, n_spans = self.cfg.line.span_length_m, self.cfg.line.n_spans
-        n = self.panto.n
-        state, origin, time_s = self._panto_state, self._origin_m, self.time_s
+        pantographs = self._pantographs
+        n = pantographs.n
+        state, origin, time_s = pantographs.state, self._origin_m, self.time_s
         samples = []
         history = self._history
         row = history.next_row()
-        forces, actuators = self._contact_force.tolist(), self._actuator_list
+        forces, actuators = self._contact_force.tolist(), pantographs.actuator_list
         wire_uplift, support_uplift = self.catenary.wire_uplift, self.catenary.support_uplift
         for k, (name, (b, t)) in enumerate(zip(self.pantograph_names, self._mass_ranges)):
             c = self._contacts[k]
@@ -444,7 +329,7 @@ class Simulation:
 
     @property
     def pantograph_heights(self) -> np.ndarray:
-        return self._panto_state[: self.panto.n].copy()
+        return self._pantographs.state[: self.panto.n].copy()
 
     @property
     def finished(self) -> bool:
