@@ -28,13 +28,14 @@ MESSAGE_BYTES = (60, 80, 90, 140, 180, 44, 360)
 
 def watch_chunk_writes(recorder) -> list:
     """(start, end) monotonic times of each chunk the writer thread writes, appended as it goes."""
-    windows, write_chunk = [], recorder._write_chunk
+    windows, files = [], recorder._files
+    write_chunk = files.write_chunk
 
-    def timed(chunk):
+    def timed(chunk, pause=None):
         start = time.monotonic()
-        write_chunk(chunk)
+        write_chunk(chunk, pause)
         windows.append((start, time.monotonic()))
-    recorder._write_chunk = timed
+    files.write_chunk = timed
     return windows
 
 

@@ -133,7 +133,7 @@ def _record(path: Path, fast: tuple, steps: list) -> tuple[bool, bytes]:
         rec.write_many(fast, datas, k * 1_000_000)
         if k == 150:
             rec.flush()            # two chunks, the boundary in the same place on both paths
-    fast_path = rec._writer.fast
+    fast_path = rec._files.writer.fast
     rec.close()
     return fast_path, path.read_bytes()
 

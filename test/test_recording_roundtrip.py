@@ -200,8 +200,8 @@ def test_packed_chunks_are_the_bytes_mcaps_own_writer_writes(tmp_path):
     for batched, fast in ((False, True), (True, True), (True, False)):
         path = tmp_path / f'batched_{batched}_fast_{fast}.mcap'
         rec = McapRecorder(str(path), RecorderOptions(background=False, flush_interval_s=3600.0))
-        assert rec._writer.fast, 'mcap changed its Writer: BatchWriter falls back to add_message'
-        rec._writer.fast = fast        # False: every message through mcap's own add_message()
+        assert rec._files.writer.fast, 'mcap changed its Writer: BatchWriter falls back to add_message'
+        rec._files.writer.fast = fast        # False: every message through mcap's own add_message()
         for topic, cls in types.items():
             rec.register(topic, cls, qos(100))
         for k, messages in enumerate(steps):

@@ -14,8 +14,8 @@ Cost in the caller: write() serializes the message if needed (so the caller may 
 write_many() takes the already-serialized messages of a whole simulation step; both pack the
 message records into the open chunk right away (open_chunk.py: ~0.5 us per message, on data
 still in the caller's cache). A background thread compresses and writes whole chunks
-(_mcap_adapter.BatchWriter, on mcap's Writer) and closes a chunk that an idle caller left open
-past the flush interval.
+(mcap_files.py: _mcap_adapter.BatchWriter, on mcap's Writer) and closes a chunk that an idle
+caller left open past the flush interval.
 
 Cost to a caller's loop in the same process (the sim node's): the writer thread builds a
 chunk's records a block at a time and sleeps between blocks (_hand_over_the_gil), so a tick
@@ -30,19 +30,15 @@ import threading
 import time
 from typing import Dict, List, Optional
 
-from mcap.writer import LIBRARY_IDENTIFIER as _MCAP_LIBRARY
-from mcap.writer import CompressionType
-
-from ._mcap_adapter import BatchWriter
+from .mcap_files import (
+    COMPRESSION,
+    McapFiles,
+    RecordingError,
+    split_path,  # noqa: F401  (a public name of this module, as RecordingError is)
+)
 from .msg_definitions import full_definition_text, type_hash, type_name_of
 from .open_chunk import OpenChunk
 from .qos import profiles_to_yaml
-
-PROFILE = 'ros2'
-LIBRARY = f'catenary_ros.recording; {_MCAP_LIBRARY}'
-_COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
-                'none': CompressionType.NONE}
-
 
 #: how long the writer thread sleeps between two blocks of a chunk's packing (OpenChunk.build)
 GIL_HAND_OVER_S = 20e-6
@@ -56,10 +52,6 @@ def _hand_over_the_gil() -> None:
     wait for the interpreter's 5 ms switch interval or the end of the chunk. A real sleep
     (Linux makes it ~60 us) leaves it the GIL."""
     time.sleep(GIL_HAND_OVER_S)
-
-
-class RecordingError(RuntimeError):
-    """Recording cannot go on (bad option, file exists, disk error in the writer thread)."""
 
 
 @dataclasses.dataclass
@@ -82,55 +74,11 @@ class RecorderOptions:
             raise ValueError(f'split_size_bytes must be >= 1024, got {self.split_size_bytes}')
         if self.split_duration_s is not None and not self.split_duration_s > 0:
             raise ValueError(f'split_duration_s must be > 0, got {self.split_duration_s}')
-        if self.compression not in _COMPRESSION:
-            raise ValueError(f'compression must be one of {sorted(_COMPRESSION)}, '
+        if self.compression not in COMPRESSION:
+            raise ValueError(f'compression must be one of {sorted(COMPRESSION)}, '
                              f'got {self.compression!r}')
         if int(self.max_pending_chunks) < 1:
             raise ValueError('max_pending_chunks must be >= 1')
-
-
-def split_path(path: str, index: int) -> str:
-    """Name of the index-th file of a split recording: run.mcap, run_1.mcap, run_2.mcap ..."""
-    if index == 0:
-        return path
-    stem, ext = os.path.splitext(path)
-    return f'{stem}_{index}{ext or ".mcap"}'
-
-
-class _AppendFile:
-    """Unbuffered append-only file for mcap's Writer: every chunk it writes reaches the OS."""
-
-    def __init__(self, path: str):
-        try:
-            self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-        except FileExistsError:
-            raise RecordingError(f'{path}: file exists, not overwriting a recording') from None
-        except OSError as exc:
-            raise RecordingError(f'{path}: cannot create: {exc.strerror}') from None
-        self.path = path
-        self.size = 0
-
-    def write(self, data) -> int:
-        view = memoryview(data)
-        while view:
-            done = os.write(self.fd, view)
-            view = view[done:]
-            self.size += done
-        return len(data)
-
-    def tell(self) -> int:
-        return self.size
-
-    def flush(self) -> None:
-        pass
-
-    def sync(self) -> None:
-        os.fsync(self.fd)
-
-    def close(self) -> None:
-        if self.fd >= 0:
-            os.close(self.fd)
-            self.fd = -1
 
 
 @dataclasses.dataclass
@@ -146,20 +94,16 @@ class McapRecorder:
     Threads: the caller packs messages into the open chunk (open_chunk.py) under `_lock`;
     a sealed chunk, like every other command (schemas, channels, metadata, flush), goes to
     the writer thread through `_pending`, in order. Only the writer thread (or the caller,
-    in inline mode) touches the file and mcap's Writer."""
+    in inline mode) touches the files (`_files`, mcap_files.McapFiles)."""
 
     def __init__(self, path, options: Optional[RecorderOptions] = None):
         self.options = options or RecorderOptions()
         self.options.validate()
-        self._base_path = os.fspath(path)
-        self.paths: List[str] = []
         self.messages_written = 0          # accepted by write()
         self.messages_dropped = 0          # write() after close()
         self._topics: Dict[str, _Topic] = {}
         self._layouts: Dict[tuple, tuple] = {}    # write_many: topics -> channel ids
         self._schemas: Dict[str, int] = {}  # type name -> schema id
-        # Everything that has to be repeated at the start of every split file, in order.
-        self._preamble: list = []
         self._pending = collections.deque()   # commands for the writer, in order
         self._error: Optional[BaseException] = None
         self._closed = False
@@ -170,12 +114,9 @@ class McapRecorder:
         self._open: Optional[OpenChunk] = None
         self._sequence: Dict[int, int] = {}
         self._split_first_log_ns: Optional[int] = None
-        # Writer-side state (only touched by the worker thread, or inline).
-        self._file: Optional[_AppendFile] = None
-        self._writer: Optional[BatchWriter] = None
-        self._bytes_finished_files = 0
-        self._synced_size = 0
-        self._open_file(self._base_path)
+        # Writer-side state (only touched by the worker thread, or inline): the files.
+        self._files = McapFiles(os.fspath(path), self.options)
+        self.paths: List[str] = self._files.paths
         self._stop = threading.Event()
         self._worker = None
         if self.options.background:
@@ -190,7 +131,7 @@ class McapRecorder:
     @property
     def bytes_written(self) -> int:
         """Bytes handed to the OS so far, all files together."""
-        return self._bytes_finished_files + (self._file.size if self._file else 0)
+        return self._files.bytes_written
 
     @property
     def closed(self) -> bool:
@@ -332,13 +273,12 @@ class McapRecorder:
         else:
             self._drain()
         try:
-            if self._writer is not None and self._error is None:
-                self._writer.finish()
-                self._sync(force=True)
+            if self._error is None:
+                self._files.finish()
         except Exception as exc:  # pragma: no cover - disk errors
             self._error = exc
         finally:
-            self._close_file()
+            self._files.close()
         if self._error is not None:
             raise RecordingError(f'{self.path}: recording failed: {self._error}')
 
@@ -435,80 +375,14 @@ class McapRecorder:
                 return
 
     def _drain(self) -> None:
-        pending = self._pending
+        pending, apply = self._pending, self._files.apply
+        pause = _hand_over_the_gil if self._worker is not None else None
         try:
             while pending and self._error is None:
-                command = pending.popleft()
-                kind = command[0]
-                if kind == 'chunk':
-                    self._write_chunk(command[1])
-                elif kind == 'flush':
-                    self._writer.flush()
-                    self._sync()
-                    command[1].set()
-                elif kind == 'rotate':
-                    self._rotate()
-                else:
-                    self._preamble.append(command)
-                    self._apply_preamble(command)
+                apply(pending.popleft(), pause)
         except Exception as exc:  # the caller learns about it at its next write()
             self._error = exc
             pending.clear()
-
-    def _apply_preamble(self, command) -> None:
-        kind, writer = command[0], self._writer
-        if kind == 'schema':
-            _, schema_id, name, text = command
-            got = writer.register_schema(name=name, encoding='ros2msg', data=text)
-            assert got == schema_id, (got, schema_id)
-        elif kind == 'channel':
-            _, channel_id, topic, schema_id, metadata = command
-            got = writer.register_channel(topic=topic, message_encoding='cdr',
-                                          schema_id=schema_id, metadata=metadata)
-            assert got == channel_id, (got, channel_id)
-        elif kind == 'metadata':
-            writer.add_metadata(command[1], command[2])
-        elif kind == 'attachment':
-            _, name, media_type, data, log_time, create_time = command
-            writer.add_attachment(create_time=create_time, log_time=log_time, name=name,
-                                  media_type=media_type, data=data)
-
-    def _write_chunk(self, chunk: OpenChunk) -> None:
-        opts = self.options
-        if opts.split_size_bytes is not None and self._file.size >= opts.split_size_bytes:
-            self._rotate()
-        self._writer.add_chunk(chunk, pause=_hand_over_the_gil if self._worker is not None else None)
-        self._sync()
-
-    def _sync(self, force: bool = False) -> None:
-        if self._file.size != self._synced_size or force:
-            if self.options.fsync:
-                self._file.sync()
-            self._synced_size = self._file.size
-
-    def _rotate(self) -> None:
-        self._writer.finish()
-        self._sync(force=True)
-        self._close_file()
-        self._open_file(split_path(self._base_path, len(self.paths)))
-        for command in self._preamble:
-            self._apply_preamble(command)
-
-    def _open_file(self, path: str) -> None:
-        self._file = _AppendFile(path)
-        self.paths.append(path)
-        self._writer = BatchWriter(self._file, chunk_size=int(self.options.chunk_size_bytes),
-                                   compression=_COMPRESSION[self.options.compression],
-                                   index_spill_dir=os.path.dirname(os.path.abspath(path)))
-        self._writer.start(profile=PROFILE, library=LIBRARY)
-        self._synced_size = 0
-
-    def _close_file(self) -> None:
-        if self._file is not None:
-            self._bytes_finished_files += self._file.size
-            self._file.close()
-            self._file = None
-            self._writer = None
 
 
 def default_recording_name(config_name: str, speed_kmh: float, when: Optional[float] = None) -> str:
