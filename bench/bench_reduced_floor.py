@@ -25,9 +25,10 @@ from bench.profile_step import PartTimers
 
 DIRECT = "direct"
 #: (part, depth) of a modal step (catenary_ros/core/modal.py); depth 1 parts are inside Simulation._advance
-MODAL_PARTS = (("_set_actuator", 0), ("_advance", 0), ("catenary.predict", 1), ("_pantograph_predictor_fast", 1),
-               ("_advance_position", 1), ("catenary.contact_points", 1), ("catenary.constraint_terms", 1),
-               ("catenary.solver.solve", 1), ("catenary.advance", 1), ("_result", 0))
+MODAL_PARTS = (("_pantographs.set_actuator", 0), ("_advance", 0), ("catenary.predict", 1),
+               ("_pantographs.predict_fast", 1), ("_advance_position", 1), ("catenary.contact_points", 1),
+               ("catenary.constraint_terms", 1), ("catenary.solver.solve", 1), ("catenary.advance", 1),
+               ("_result", 0))
 
 
 def configs(cutoffs: list[float]) -> dict:

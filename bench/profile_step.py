@@ -24,11 +24,12 @@ from bench._common import machine, write_json
 from bench.bench_core import SPEED_KMH, bare_solve, cpu_per_call, steady_simulation
 
 #: (part, depth): the fast path's calls in the order a step makes them; depth 1 parts are inside _advance, depth 2
-#: ones inside catenary.advance; a dotted label is a method of a part of the Simulation (sim.catenary, its solver)
-PARTS = (("_set_actuator", 0), ("_advance", 0), ("catenary.predict", 1), ("_pantograph_predictor_fast", 1),
-         ("catenary.contact_points", 1), ("catenary.constraint_terms", 1), ("catenary.solver.solve", 1),
-         ("catenary.advance", 1), ("catenary._M_accumulate", 2), ("catenary.response.loads", 2), ("_result", 0),
-         ("_record.feed", 0), ("_recycle_span_if_due", 0))
+#: ones inside catenary.advance; a dotted label is a method of a part of the Simulation (sim.catenary, its solver,
+#: sim._pantographs)
+PARTS = (("_pantographs.set_actuator", 0), ("_advance", 0), ("catenary.predict", 1),
+         ("_pantographs.predict_fast", 1), ("catenary.contact_points", 1), ("catenary.constraint_terms", 1),
+         ("catenary.solver.solve", 1), ("catenary.advance", 1), ("catenary._M_accumulate", 2),
+         ("catenary.response.loads", 2), ("_result", 0), ("_record.feed", 0), ("_recycle_span_if_due", 0))
 
 
 class PartTimers:
