@@ -113,6 +113,7 @@ class SimNode(Node):
         self._wrong_type_commands = msgs.WrongTypePublishers('geometry_msgs/msg/WrenchStamped')
         self._diagnostics = diag.DiagnosticsBuilder(self.get_name(), self._warn)
         self.step_publisher = StepPublisher(self, self, self.get_logger())
+        # (the lambdas: the stepper and the lifecycle are made after the parts that call them)
         self.inputs = PantographInputs(self, self, clock, self._warn,
                                        run_due=lambda answered: self.stepper.run_due(answered))
         self.stepper = Stepper(self, self.inputs, self.step_publisher, clock, self.context,
