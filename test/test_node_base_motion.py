@@ -86,15 +86,15 @@ def test_a_roof_state_is_recorded_and_acts_from_the_next_step(probe, wait_until,
         node = sim_node.SimNode(context=context, parameter_overrides=[
             Parameter('config_file', value=str(cfg)), Parameter('record_dir', value=str(tmp_path / 'rec')),
             Parameter('real_time_factor', value=0.0)])
-        node._on_pause(SetBool.Request(data=True), SetBool.Response())
+        node.lifecycle.on_pause(SetBool.Request(data=True), SetBool.Response())
         steps = 5
         for _ in range(steps):
-            assert node._on_step(Trigger.Request(), Trigger.Response()).success
+            assert node.lifecycle.on_step(Trigger.Request(), Trigger.Response()).success
         taken_at_ns = steps * 1_000_000
         roof = probe.publisher(BASE_MOTION, JointState, depth=10)
         wait_until(lambda: roof.get_subscription_count() > 0, 20, 'the node subscribed')
         roof.publish(_roof(4_000_000, 0.01, 0.3))          # (in free run the stamp is recorded, not used)
-        base = node._base_motion.inputs[0]
+        base = node.inputs.base_motion.inputs[0]
 
         def taken():
             node.take_messages()            # what the node's loop does when a message wakes it
@@ -102,9 +102,9 @@ def test_a_roof_state_is_recorded_and_acts_from_the_next_step(probe, wait_until,
 
         wait_until(taken, 20, 'the roof state taken')
         assert node.sim.step_index == steps                 # taken between the steps
-        assert node._on_step(Trigger.Request(), Trigger.Response()).success
+        assert node.lifecycle.on_step(Trigger.Request(), Trigger.Response()).success
         after = node.sim.last_result.pantographs[0]
-        still, moved = (make_simulation(node._cfg, speed_kmh=node.sim.speed_kmh) for _ in range(2))
+        still, moved = (make_simulation(node.lifecycle.cfg, speed_kmh=node.sim.speed_kmh) for _ in range(2))
         for _ in range(steps):
             a, b = still.step(), moved.step()
         moved.set_base_state(0, 0.01, 0.3)
