@@ -9,7 +9,7 @@ import pytest
 pytest.importorskip('rclpy')
 
 from catenary_ros.nodes import stepper as stepper_module  # noqa: E402
-from catenary_ros.nodes.lockstep import LockstepGate, LockstepRun  # noqa: E402
+from catenary_ros.nodes.lockstep import LockstepGate, LockstepInput, LockstepRun  # noqa: E402
 from catenary_ros.nodes.stepper import Stepper  # noqa: E402
 
 DT = 0.001
@@ -43,11 +43,11 @@ class FakeGuard:
 
 
 class FakeInputs:
-    actuator_topics = ['/p/pantograph/actuator_force']
+    input_topics = ['/p/pantograph/actuator_force']
 
     def __init__(self):
         self.taken = 0
-        self.connected = [0]
+        self.connected = [LockstepInput(0)]
         self.on_take = None       # called while the stepper takes the commands of a step
 
     def take_messages(self):
