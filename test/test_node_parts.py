@@ -12,7 +12,7 @@ import pytest
 
 rclpy = pytest.importorskip('rclpy')
 
-from catenary_ros.nodes.command_intake import Command  # noqa: E402
+from catenary_ros.nodes.command_intake import Command, RoofState  # noqa: E402
 from catenary_ros.nodes.lockstep import LockstepGate, LockstepRun  # noqa: E402
 from catenary_ros.nodes.pantograph_inputs import PantographInputs  # noqa: E402
 from catenary_ros.nodes.step_publisher import StepPublisher  # noqa: E402
@@ -36,9 +36,10 @@ class FakeSim:
 
     def __init__(self):
         self.time_s, self.step_index = 0.0, 0
+        self.base_states = {}
 
     def set_base_state(self, i, z_m=None, z_dot_mps=0.0):
-        pass
+        self.base_states[i] = None if z_m is None else (z_m, z_dot_mps)
 
 
 @pytest.fixture
@@ -84,6 +85,17 @@ def test_a_command_answering_the_run_before_a_reset_is_dropped(inputs):
     assert not inputs.recording.writes and not inputs.asked
     assert inputs.for_step(inputs.sim, 0.0) == [0.0, 0.0]
     assert inputs.diagnosed[0].boundary.from_before_reset == 1
+
+
+def test_a_roof_state_is_held_recorded_and_dropped_when_it_answers_the_run_before_a_reset(inputs):
+    inputs.sim.time_s = 0.01
+    inputs.new_run(2, old_run_end_ns=1_000_000_000)
+    inputs._on_base_motion(0, RoofState(500_000_000, (0.02,), (0.1,), b'old'))      # a state of the old run
+    assert not inputs.recording.writes and not inputs.base_live
+    inputs._on_base_motion(1, RoofState(3, (0.02,), (0.1,), b'roof'))
+    assert inputs.recording.writes == [('/rear/pantograph/base_motion', b'roof', 10_000_000, 3)]
+    inputs.for_step(inputs.sim, 0.01)
+    assert inputs.sim.base_states == {0: None, 1: (0.02, 0.1)}
 
 
 def test_in_lockstep_only_the_awaited_answer_is_applied_and_recorded(inputs):

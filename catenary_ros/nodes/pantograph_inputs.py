@@ -53,6 +53,7 @@ class PantographInputs:
         self._base_topics: list[str] = []
         self._base_watches: list[ActuatorWatch] = []     # per pantograph: publishers of its base_motion topic
         self._base_intakes: list[CommandIntake] = []
+        self._base_boundaries: list[RunBoundary] = []    # per pantograph: roof states across resets
         self.base_live = False          # a roof state has been received in this run (else no per-step cost)
         self._sim = None
         self._gate = None
@@ -95,6 +96,8 @@ class PantographInputs:
         self._run_number = run_number
         for act, boundary in zip(self.actuators, self._boundaries):
             act.clear()
+            boundary.new_run(old_run_end_ns)
+        for boundary in self._base_boundaries:
             boundary.new_run(old_run_end_ns)
         self._clear_base_motion()
 
@@ -219,11 +222,15 @@ class PantographInputs:
                               for i, sub in enumerate(self._base_subs)]
         self._base_intakes = [CommandIntake(rest_s=self._settings.params.tick_period_s, decode=decode_joint_state)
                               for _ in names]
+        self._base_boundaries = [RunBoundary() for _ in names]
 
     def _on_base_motion(self, i: int, state) -> None:
         """A roof state (command_intake.RoofState) for pantograph i, taken before a step: held for the steps
-        (base_motion_input.py) and recorded as a command is; in lockstep only the awaited answer."""
+        (base_motion_input.py) and recorded as a command is; in lockstep only the awaited answer. One that
+        answers a state from before a reset is dropped, as a command is (run_boundary.py)."""
         sim = self._sim
+        if self._base_boundaries[i].from_old_run(state.stamp_ns, msgs.sim_time_ns(sim.time_s)):
+            return
         if not self._base_motion.take(i, state, sim.time_s, self._gate):
             return
         self.base_live = True
