@@ -77,7 +77,8 @@ _SLOW_TESTS = {
         'test_speed_above_70_percent_of_wave_speed_warns', 'test_stiffness_command',
         'test_validate_refuses_a_speed_outside_the_table', 'test_wave_speed_command',
         'test_validate_exit_status_follows_the_rows', 'test_validate_with_jobs_gives_the_same_rows',
-        'test_run_prints_and_plots_the_line_features'},
+        'test_run_prints_and_plots_the_line_features',
+        'test_a_plain_run_shows_its_progress_on_stderr_but_not_with_json'},
     'test_core_analyses': {
         'test_a_pass_after_a_failed_one_is_that_of_a_new_simulation',
         'test_a_pass_runner_builds_a_new_simulation_for_another_model_mesh_or_step',
@@ -116,14 +117,45 @@ _SLOW_TESTS = {
     'test_recording_recover': {'test_sigkill_loses_at_most_the_flush_interval',
                                'test_truncated_files_recover_every_complete_chunk'},
     'test_html_report': {'test_a_study_page_shows_the_line_features_of_its_passes',
-                         'test_a_recording_page_shows_the_recorded_line_features'},
+                         'test_a_recording_page_shows_the_recorded_line_features',
+        'test_a_study_page_has_the_table_and_every_figure',
+        'test_a_batch_run_output_page_shows_what_the_rows_have',
+        'test_an_unreadable_input_is_one_line',
+        'test_a_recording_page',
+        'test_a_batch_run_output_page_shows_its_dropper_lines'},
     'test_recording_report': {'test_single_pantograph_report_equals_batch_statistics',
                               'test_two_pantographs_side_by_side_and_cli_json',
                               'test_recorded_dropper_forces_are_summarised_per_dropper_in_the_window',
                               'test_every_dropper_recorded_every_step_gives_the_batch_pass_rows',
                               'test_irregularities_are_described_and_drawn_from_the_recorded_model',
-                              'test_roof_motion_recorded_and_prescribed_over_the_window'},
+                              'test_roof_motion_recorded_and_prescribed_over_the_window',
+        'test_plot_scaled_to_the_window_titled_with_line_and_speed_and_linked',
+        'test_a_recorded_roof_motion_belongs_to_its_pantograph'},
     'test_recording_roundtrip': {'test_memory_kept_per_closed_chunk_is_small'},
+    'test_tables': {   # (they share the computed document: ~40 s)
+        'test_the_committed_document_and_readme_summary_are_what_the_code_computes',
+        'test_a_doctored_cell_fails_the_check_naming_it',
+        'test_a_readme_without_the_markers_or_with_another_summary_fails_the_check',
+        'test_out_writes_the_document_and_only_the_readme_block'},
+    'test_studies': {
+        'test_a_study_shows_its_progress_on_stderr_but_not_with_json',
+        'test_a_study_resumes_running_only_the_missing_passes',
+        'test_a_store_refuses_another_model_or_axis_in_one_line',
+        'test_bad_scheduler_addresses_are_refused',
+        'test_failing_passes_are_rows_with_their_error_and_the_study_goes_on',
+        'test_load_study_gives_the_rows_in_the_study_order',
+        'test_scheduler_without_dask_is_a_one_line_error'},
+    'test_core_irregularities': {
+        'test_a_sinusoidal_profile_shows_in_the_contact_force_at_v_over_lambda'},
+    'test_core_base_motion': {
+        'test_roof_motion_at_the_chain_mode_excites_it_as_the_closed_form_says',
+        'test_time_and_position_tables_drive_the_roof_as_the_sines_do'},
+    'test_core_static_force': {
+        'test_long_run_mean_contact_force_is_static_plus_aero_less_chain_stiffness_times_mean_head_height'},
+    'test_core_guard': {
+        'test_the_batch_cli_ends_a_breaching_pass_with_an_error_row_and_exit_1'},
+    'test_core_dropper_forces': {
+        'test_batch_dropper_statistics_are_the_per_step_extremes_and_change_nothing_else'},
 }
 _module_uses_ros: dict[str, bool] = {}
 
