@@ -12,6 +12,10 @@ import pytest
 
 rclpy = pytest.importorskip('rclpy')
 
+from rclpy.serialization import deserialize_message  # noqa: E402
+from rosgraph_msgs.msg import Clock as ClockMsg  # noqa: E402
+
+from catenary_ros.nodes import messages as msgs  # noqa: E402
 from catenary_ros.nodes.command_intake import Command, RoofState  # noqa: E402
 from catenary_ros.nodes.lockstep import LockstepGate, LockstepRun  # noqa: E402
 from catenary_ros.nodes.pantograph_inputs import PantographInputs  # noqa: E402
@@ -181,4 +185,8 @@ def test_without_templates_the_messages_are_built_into_the_same_bytes(monkeypatc
     assert log.warnings == ['fast message path unavailable (no template): building messages instead']
     publisher.publish_fast(res, 1_000_000)
     plain = {topic: pub.sent[-1] for topic, pub in node.publishers.items() if pub.sent}
-    assert len(fast) == 1 + 6 and plain == fast
+    # compared decoded: the serializer leaves CDR padding bytes (after a bool) unset, so the bytes may differ there
+    types = {'/clock': ClockMsg, **{'/' + topic: msg_type for topic, msg_type in msgs.FAST_TOPIC_TYPES.items()}}
+    assert len(fast) == 1 + 6 and plain.keys() == fast.keys()
+    for topic in fast:
+        assert deserialize_message(plain[topic], types[topic]) == deserialize_message(fast[topic], types[topic]), topic
