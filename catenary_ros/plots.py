@@ -90,6 +90,11 @@ def plot_dropper_forces(rows: list[dict], path: Path, title: str) -> Path:
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper right", fontsize=8)
+    return _save(fig, path, plt)
+
+
+def _save(fig, path, plt) -> Path:
+    """Lay the figure out, write it to `path` and free it (pyplot keeps every open figure)."""
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -154,10 +159,7 @@ def plot_speed_run(run: "SpeedRun", directory: Path, cutoff_hz: float = 20.0, na
         axes[1].legend(loc="upper right", fontsize=8)
     axes[-1].set_xlabel("position along the line [m]")
     path = directory / f"contact_force_{tag}.png"
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    paths.append(path)
+    paths.append(_save(fig, path, plt))
 
     fig, (ax,), plt = _figure(4.0)
     _mark_line(ax, run)
@@ -169,10 +171,7 @@ def plot_speed_run(run: "SpeedRun", directory: Path, cutoff_hz: float = 20.0, na
         ax.plot(h["x"][on], 1000.0 * h["uplift"][on], lw=1.0, label=pantograph)
     ax.legend(loc="upper right", fontsize=8)
     path = directory / f"uplift_{tag}.png"
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    paths.append(path)
+    paths.append(_save(fig, path, plt))
 
     if roof:
         fig, (ax,), plt = _figure(3.5)
@@ -182,10 +181,7 @@ def plot_speed_run(run: "SpeedRun", directory: Path, cutoff_hz: float = 20.0, na
         ax.set_xlabel("position along the line [m]")
         ax.legend(loc="upper right", fontsize=8)
         path = directory / f"roof_motion_{tag}.png"
-        fig.tight_layout()
-        fig.savefig(path)
-        plt.close(fig)
-        paths.append(path)
+        paths.append(_save(fig, path, plt))
     if run.droppers:
         path = plot_dropper_forces(list(run.droppers), directory / f"dropper_forces_{tag}.png",
                                    f"{prefix}dropper forces over the pass, v = {run.speed_kmh:g} km/h "
@@ -246,8 +242,5 @@ def plot_speed_summary(rows: list[dict], directory: Path, variant_of_row: list[s
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
         path = Path(directory) / file
-        fig.tight_layout()
-        fig.savefig(path)
-        plt.close(fig)
-        paths.append(path)
+        paths.append(_save(fig, path, plt))
     return paths
