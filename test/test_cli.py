@@ -14,6 +14,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from bench._common import small_seed_line
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SEED = REPO_ROOT / 'config' / 'seed_ktx.yaml'
 REQUIRED_KEYS = {'speed_kmh', 'pantograph', 'fm_n', 'sigma_n', 'stat_max_n', 'stat_min_n', 'max_n', 'min_n',
@@ -38,12 +40,8 @@ def write_config(path: Path, d: dict) -> Path:
 
 @pytest.fixture
 def small_config(tmp_path) -> Path:
-    """The seed line cut to 3 spans with 1 m elements: a run takes about a second."""
-    d = seed_dict()
-    d['line']['n_spans'] = 3
-    d['simulation']['element_length_m'] = 1.0
-    d['analysis']['window_spans'] = [2, 2]
-    return write_config(tmp_path / 'small.yaml', d)
+    """The seed line cut to 3 spans with 1 m elements (bench/_common.py): a run takes about a second."""
+    return small_seed_line(tmp_path)
 
 
 def assert_one_line_error(result, *fragments):

@@ -108,7 +108,7 @@ def rtf_overloaded(requested: float, achieved: Optional[float], tolerance: float
 @dataclass(frozen=True)
 class PantographParts:
     """What the status of one pantograph reads: its actuator input (actuator.py), the command boundary across
-    resets (run_boundary.py), the watch of its actuator topic (actuator_watch.py) and its intake
+    resets (run_boundary.py), the watch of its actuator topic (publisher_watch.py) and its intake
     (command_intake.py); the roof inputs of the model (base_motion_input.BaseMotionInputs) and the watch of its
     base-motion topic."""
     name: str

@@ -324,7 +324,7 @@ class LockstepRun:
 
     def controller_changed(self, i: InputKey, connected: bool, now_s: float, sim_time_s: float) -> None:
         """The last publisher on input i (a plain index: pantograph i's actuator) left, or one came
-        (actuator_watch.py)."""
+        (publisher_watch.py)."""
         i = as_input(i)
         if connected:
             self.gate.readmit(i)

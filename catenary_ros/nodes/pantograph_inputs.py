@@ -2,9 +2,10 @@
 
 Actuator commands: a subscription served by the step loop (step_loop.py), taken a bounded number at a time
 (command_intake.py), held for the steps (actuator.py), checked across resets (run_boundary.py), their publishers
-watched (actuator_watch.py). A command that answers a state from before a reset is dropped; in lockstep only the
-awaited answer is applied; the others are recorded and held. Once a command is held, `run_due(answered)` lets
-the stepper run the steps due now (answered: whether it ended a lockstep wait, None outside lockstep).
+watched (publisher_watch.py). A command that answers a state from before a reset is dropped; in lockstep only
+the awaited answer is applied and recorded; outside lockstep every command is recorded and held. Once a command
+is held, `run_due(answered)` lets the stepper run the steps due now (answered: whether it ended a lockstep wait,
+None outside lockstep).
 
 The roof state (`pantograph/base_motion`, base_motion_input.py) comes in the same way (the loop takes it, the
 same intake, recorded, in lockstep only the awaited answer); its section is below.
@@ -18,11 +19,11 @@ from sensor_msgs.msg import JointState
 
 from catenary_ros.nodes import messages as msgs
 from catenary_ros.nodes.actuator import REJECTED, ActuatorInput
-from catenary_ros.nodes.actuator_watch import NO_DEFAULT_EVENTS, ActuatorWatch
 from catenary_ros.nodes.base_motion_input import BaseMotionInputs
 from catenary_ros.nodes.command_intake import ACTUATOR_QUEUE_DEPTH, CommandIntake, decode_joint_state
 from catenary_ros.nodes.diagnostics import PantographParts
 from catenary_ros.nodes.lockstep import BASE_MOTION, LockstepInput, connected_inputs
+from catenary_ros.nodes.publisher_watch import NO_DEFAULT_EVENTS, PublisherWatch
 from catenary_ros.nodes.run_boundary import RunBoundary
 from catenary_ros.nodes.step_loop import StepLoopGroup, taken_by_the_loop
 
@@ -45,13 +46,13 @@ class PantographInputs:
         self.actuator_topics: list[str] = []
         self.actuators: list[ActuatorInput] = []
         self._intakes: list[CommandIntake] = []
-        self._watches: list[ActuatorWatch] = []     # per pantograph: publishers and QoS events of its actuator topic
+        self._watches: list[PublisherWatch] = []     # per pantograph: publishers and QoS events of its actuator topic
         self._boundaries: list[RunBoundary] = []    # per pantograph: commands across resets, the first one
         self.diagnosed: list[PantographParts] = []  # what /diagnostics reads of each pantograph
         self._base_motion: Optional[BaseMotionInputs] = None
         self._base_subs: list = []
         self._base_topics: list[str] = []
-        self._base_watches: list[ActuatorWatch] = []     # per pantograph: publishers of its base_motion topic
+        self._base_watches: list[PublisherWatch] = []     # per pantograph: publishers of its base_motion topic
         self._base_intakes: list[CommandIntake] = []
         self._base_boundaries: list[RunBoundary] = []    # per pantograph: roof states across resets
         self.base_live = False          # a roof state has been received in this run (else no per-step cost)
@@ -79,7 +80,7 @@ class PantographInputs:
                                            event_callbacks=NO_DEFAULT_EVENTS)
             self.subscriptions.append(sub)
             self.actuator_topics.append(sub.topic_name)
-            self._watches.append(ActuatorWatch(node, sub, i, name, on_connected=self._on_controller_connected))
+            self._watches.append(PublisherWatch(node, sub, i, name, on_connected=self._on_controller_connected))
             self._boundaries.append(RunBoundary())
             self.actuators.append(ActuatorInput(p.actuator_timeout_s, p.max_actuator_force_n))
         self.diagnosed = [PantographParts(name, self.actuator_topics[i], self.actuators[i], self._boundaries[i],
@@ -193,7 +194,7 @@ class PantographInputs:
         return self.actuator_topics + self._base_topics
 
     def _on_controller_connected(self, i, connected: bool) -> None:
-        """The graph changed (actuator_watch.py): the last publisher on input i (pantograph i's actuator, or a
+        """The graph changed (publisher_watch.py): the last publisher on input i (pantograph i's actuator, or a
         LockstepInput) left, or one came."""
         if self._lockstep_run is not None:
             self._lockstep_run.controller_changed(i, connected, self._clock(), self._sim.time_s)
@@ -216,7 +217,7 @@ class PantographInputs:
             msgs.qos(ACTUATOR_QUEUE_DEPTH), callback_group=self._group, event_callbacks=NO_DEFAULT_EVENTS)
             for i in range(len(names))]
         self._base_topics = [sub.topic_name for sub in self._base_subs]
-        self._base_watches = [ActuatorWatch(node, sub, LockstepInput(i, BASE_MOTION), names[i],
+        self._base_watches = [PublisherWatch(node, sub, LockstepInput(i, BASE_MOTION), names[i],
                                             on_connected=self._on_controller_connected, who='a vehicle model',
                                             type_name='sensor_msgs/msg/JointState')
                               for i, sub in enumerate(self._base_subs)]

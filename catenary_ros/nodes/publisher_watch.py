@@ -23,7 +23,7 @@ from rclpy.qos import qos_policy_name_from_kind
 NO_DEFAULT_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
 
 
-class ActuatorWatch:
+class PublisherWatch:
     """Watches one input subscription (an actuator's by default; `who` publishes on it, `type_name` is its
     message type, for the log). `on_connected(index, connected)` is called with the owner's `index` when the
     number of matched publishers goes from 0 to more (True) or back to 0 (False)."""
