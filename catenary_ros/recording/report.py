@@ -605,5 +605,5 @@ def _feature_markdown(report: Dict) -> List[str]:
 
 
 __all__ = ['ReportError', 'RecordingFileError', 'build_report', 'compute', 'analysis_settings',
-           'pantograph_passes', 'markdown_table', 'force_axis_limits', 'plot_title', 'roof_series',
+           'pantograph_passes', 'markdown_table', 'plot_title', 'roof_series',
            'dropper_summaries', 'RoofSeries']
